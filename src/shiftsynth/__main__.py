@@ -1,0 +1,5 @@
+"""``python -m shiftsynth`` runs the command line."""
+
+from shiftsynth.cli.main import entry
+
+entry()

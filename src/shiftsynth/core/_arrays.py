@@ -1,0 +1,41 @@
+"""Helpers that make array-backed dataclasses immutable."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["freeze_fields", "frozen_array"]
+
+
+def frozen_array(value, dtype=None) -> np.ndarray:
+    """Return a read-only copy of ``value`` as an ndarray.
+
+    Parameters
+    ----------
+    value : array_like
+        Data to copy.
+    dtype : data-type, optional
+        Target dtype; defaults to the inferred one.
+
+    Returns
+    -------
+    ndarray
+        A fresh array with ``flags.writeable`` cleared.
+
+    Examples
+    --------
+    >>> a = frozen_array([1.0, 2.0])
+    >>> a.flags.writeable
+    False
+    """
+    arr = np.array(value, dtype=dtype, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+def freeze_fields(obj, names, dtype=None) -> None:
+    """Replace each named field of a frozen dataclass by a read-only copy."""
+    for name in names:
+        value = getattr(obj, name)
+        if value is not None:
+            object.__setattr__(obj, name, frozen_array(value, dtype))

@@ -1,0 +1,130 @@
+"""Exception hierarchy of shiftsynth.
+
+Every exception subclasses both :class:`ShiftsynthError` and a builtin, so that
+``except ValueError`` keeps working for callers who do not know our types.
+The command line prints a :class:`ShiftsynthError` as one block on stderr,
+without a traceback, and exits with the error's ``exit_code``.
+"""
+
+from __future__ import annotations
+
+__all__ = (
+    "CapacityError",
+    "CertificateError",
+    "ExportError",
+    "MissingDependencyError",
+    "ShapeError",
+    "ShiftsynthError",
+    "SolverError",
+    "SpecError",
+    "SpecNameError",
+    "SpecSyntaxError",
+    "UnsupportedError",
+)
+
+
+class ShiftsynthError(Exception):
+    """Root of all errors raised on purpose by shiftsynth."""
+
+    exit_code = 2
+
+
+class SpecError(ShiftsynthError, ValueError):
+    """A specification file (or formula) is invalid.
+
+    Parameters
+    ----------
+    message : str
+        What was wrong, then what is allowed.
+    path : str, optional
+        The file the error is in.
+    line, column : int, optional
+        1-based position of the offending key or token.
+    key : str, optional
+        Dotted key path of the offending TOML entry, e.g. ``"system.A"``.
+    context : str, optional
+        Extra lines printed after the message (source line and caret).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: str | None = None,
+        line: int | None = None,
+        column: int | None = None,
+        key: str | None = None,
+        context: str | None = None,
+    ) -> None:
+        self.message = message
+        self.path = path
+        self.line = line
+        self.column = column
+        self.key = key
+        self.context = context
+        super().__init__(self.render())
+
+    def render(self) -> str:
+        """Return ``file:line[:column]: [key: ]message`` plus any context."""
+        where = []
+        if self.path is not None:
+            where.append(str(self.path))
+        if self.line is not None:
+            where.append(str(self.line))
+            if self.column is not None:
+                where.append(str(self.column))
+        head = ":".join(where)
+        body = self.message if self.key is None else f"{self.key}: {self.message}"
+        text = f"{head}: {body}" if head else body
+        if self.context:
+            text = f"{text}\n{self.context}"
+        return text
+
+    def located(self, *, path=None, line=None, column=None, key=None) -> SpecError:
+        """Return a copy of this error with missing location fields filled in."""
+        return type(self)(
+            self.message,
+            path=self.path if self.path is not None else path,
+            line=self.line if self.line is not None else line,
+            column=self.column if self.column is not None else column,
+            key=self.key if self.key is not None else key,
+            context=self.context,
+        )
+
+
+class SpecSyntaxError(SpecError):
+    """A TOML, expression or formula text does not parse."""
+
+
+class SpecNameError(SpecError):
+    """An unknown proposition, mode or variable name."""
+
+
+class ShapeError(ShiftsynthError, ValueError):
+    """An array has the wrong shape for its role."""
+
+
+class CertificateError(ShiftsynthError, ValueError):
+    """A given incremental-stability certificate does not verify."""
+
+
+class UnsupportedError(ShiftsynthError, ValueError):
+    """A request is well formed but outside what the method or tool supports."""
+
+
+class CapacityError(ShiftsynthError, MemoryError):
+    """A request would not fit in memory; raised before anything is allocated."""
+
+
+class SolverError(ShiftsynthError, RuntimeError):
+    """A numerical or game solver failed (never used for "unrealizable")."""
+
+    exit_code = 3
+
+
+class ExportError(ShiftsynthError, ValueError):
+    """An exporter refused a model whose invariants do not hold."""
+
+
+class MissingDependencyError(ShiftsynthError, ImportError):
+    """An optional dependency is needed but not installed."""
