@@ -268,7 +268,7 @@ def _lmi_problem(mats, Gs, discrete: bool, scale: float):
             cons.append(0.5 * (blk + blk.T) >> 0)
         else:
             lhs = J.T @ P + P @ J + noise + rate * P + 2 * (m.margin / scale) * t * np.eye(n)
-            cons.append(0.5 * (lhs + lhs.T) << -1e-9 * np.eye(n))
+            cons.append(0.5 * (lhs + lhs.T) << -1e-7 * np.eye(n))
     return cp.Problem(cp.Minimize(t), cons), P, rate
 
 
@@ -350,14 +350,20 @@ def search_certificate(
             return None
         return (P, got) if got > 0 else None
 
-    base = attempt(0.0)
-    if base is None:
-        why = "the common LMI (one per mode, same P) is infeasible even at rate 0"
+    hi = _rate_upper_bound(system, mats, tau)
+    # find a feasible rate by halving from the upper bound, then bisect between it and the bound
+    k, found = 0.5 * hi, None
+    while k > 1e-7 * hi:
+        found = attempt(k)
+        if found is not None:
+            break
+        hi, k = k, 0.5 * k
+    if found is None:
+        why = "the common LMI (one per mode, same P) is infeasible at every positive rate"
         if Gs:
             why += "; the multiplicative noise may be too strong for incremental stability in the mean square"
         raise CertificateError(f"no quadratic certificate found: {why}")
-    lo_P, lo = base
-    hi = _rate_upper_bound(system, mats, tau)
+    lo_P, lo = found[0], max(found[1], k)
     for _ in range(iterations):
         if hi - lo <= 1e-4 * max(hi, 1e-12):
             break

@@ -304,3 +304,35 @@ def exact_moment(onestep: OneStep, x_s, N: int, *, P, noise: NoiseMaps, max_rows
     s, state, letter, bmax, kmax = best
     c = s * s
     return ExactMoment(a, bmax, kmax, c, float(np.sqrt(c / lmin)), state, letter)
+
+
+def output_pass_generic(onestep: OneStep, x_s, N: int, *, P, x0=None) -> OutputPass:
+    """The same maxima for a nonlinear one-period map (all outputs held in memory).
+
+    ``eta`` here is *numerical*: it is computed with the integrator's maps, whose
+    error is controlled by the step-doubling choice of substeps, not bounded.
+    ``h1`` is left 0 (the caller uses Lemma 3 for nonlinear systems).
+    """
+    from shiftsynth.abstractor.outputs import all_outputs
+
+    L = onestep.n_letters
+    Y = all_outputs(onestep, np.asarray(x_s, float), N)
+    idx = np.arange(len(Y), dtype=np.int64)
+    high = L ** (N - 1)
+    R = np.linalg.cholesky(P)
+    eta = eta_P = 0.0
+    for l in range(L):
+        succ = (idx % high) * L + l
+        delta = onestep.step(Y, l) - Y[succ]
+        eta = max(eta, float(np.abs(delta).max()))
+        eta_P = max(eta_P, float(np.sqrt(np.max(np.sum((delta @ R) ** 2, axis=1)))))
+    near = nearP = (None, None)
+    if x0 is not None:
+        diff = Y - np.asarray(x0, float)
+        dinf = np.abs(diff).max(axis=1)
+        i = int(np.argmin(dinf))
+        near = (float(dinf[i]), i)
+        dP = np.sum((diff @ R) ** 2, axis=1)
+        j = int(np.argmin(dP))
+        nearP = (float(dP[j]), j)
+    return OutputPass(N, eta, eta_P, 0.0, float(np.abs(Y).max()), Y.min(axis=0), Y.max(axis=0), *near, *nearP)

@@ -29,7 +29,7 @@ def source_moments(ctx) -> list[np.ndarray]:
     return out
 
 
-def homogeneous_second_moment(ctx, S0: list[np.ndarray], N: int) -> tuple[float, float]:
+def homogeneous_second_moment(ctx, S0: list[np.ndarray], N: int, P=None) -> tuple[float, float]:
     """Propagate ``E[Delta Delta^T]`` over ``N`` periods; return the worst P-norm and 2-norm moments.
 
     Parameters
@@ -39,6 +39,8 @@ def homogeneous_second_moment(ctx, S0: list[np.ndarray], N: int) -> tuple[float,
     S0 : list of ndarray, shape (n, n)
         Initial second moments, one per first letter.
     N : int
+    P : ndarray, shape (n, n), optional
+        Weight of the P-norm (default: the certificate's).
 
     Returns
     -------
@@ -46,7 +48,8 @@ def homogeneous_second_moment(ctx, S0: list[np.ndarray], N: int) -> tuple[float,
         ``max E[Delta^T P Delta]`` and ``max E[Delta^T Delta]`` over first letters
         (and, for switched systems, a bound over all later letters).
     """
-    aff, noise, P = ctx.onestep.affine, ctx.noise, ctx.P
+    aff, noise = ctx.onestep.affine, ctx.noise
+    P = ctx.P if P is None else P
     n = P.shape[0]
     if aff.shared:
         Ad, K = aff.Ad[0], noise.K[0]

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from shiftsynth.abstractor import printed
+from shiftsynth.abstractor.passes import output_pass
 
 __all__ = ["summary_data"]
 
@@ -62,8 +63,10 @@ def _kfunctions(ctx) -> dict:
 def _eta(ctx, N: int) -> dict:
     pc = printed.constants(ctx)
     exact = ctx.eta_exact(N)
+    op = None if ctx.linear else ctx.output_pass(N)
     return {
         "exact": _f(exact),
+        "numerical": None if op is None else op.eta,
         "bound": _f(ctx.eta_lemma1(N)),
         "lemma1": _f(ctx.eta_lemma1(N)),
         "lemma2": _f(ctx.eta_lemma2(N)),
@@ -123,7 +126,7 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
     op = ctx.output_pass(N)
     out = {"state": np.asarray(x0).tolist()}
     if op is None:
-        return {**out, "covered": None, "reason": "outputs not enumerated (nonlinear or over budget); see `shiftsynth abstract`"}
+        return {**out, "covered": None, "reason": "outputs not enumerated (over budget); see `shiftsynth abstract`"}
     kf = ctx.kf
     eps_req = ctx.params.epsilon
     out.update(
@@ -148,13 +151,19 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
             out["certified_eps"] = cert
         return out
     if in_use in ("exact_moment", "theorem1", "corollary1"):
-        level = kf.lmin * eps**2
-        ok = op.nearest_P <= level
+        P, op_rel = ctx.P, op
+        if in_use == "exact_moment" and ctx.P_moment is not ctx.P:
+            P = ctx.P_moment
+            op_rel = output_pass(ctx.onestep, ctx.x_s, N, P=P, noise=None, x0=ctx.initial)
+        level = float(np.linalg.eigvalsh(P)[0]) * eps**2
+        ok = op_rel.nearest_P <= level
         out.update(
             covered=bool(ok),
             relation=in_use,
             level=level,
-            reason=f"(x0 - Hbar)^T P (x0 - Hbar) = {op.nearest_P:.4g} {'<=' if ok else '>'} lambda_min eps^2 = {level:.4g}",
+            nearest_P=op_rel.nearest_P,
+            nearest_P_state=op_rel.nearest_P_state,
+            reason=f"(x0 - Hbar)^T P (x0 - Hbar) = {op_rel.nearest_P:.4g} {'<=' if ok else '>'} lambda_min(P) eps^2 = {level:.4g}",
         )
     elif in_use in ("theorem2", "corollary2"):
         ok = op.nearest <= eps
@@ -197,4 +206,31 @@ def summary_data(ctx, N: int, theorems: dict, in_use) -> dict:
         "grid_states": _grid(ctx, N)["states"],
         "initial": _initial(ctx, N, theorems, in_use),
         "in_use": in_use,
+        "relation": _relation(ctx, theorems, in_use),
+    }
+
+
+def _relation(ctx, theorems: dict, in_use) -> dict | None:
+    """What downstream stages need of the relation in use (P, level, precision)."""
+    if in_use is None:
+        return None
+    res = theorems[in_use].sound
+    P = ctx.P_moment if in_use.startswith("exact_moment") else ctx.P
+    eps_req = ctx.params.epsilon
+    eps = res.epsilon
+    if eps is not None and eps_req is not None and eps <= eps_req:
+        eps = eps_req  # any larger level is invariant too: use the requested precision
+    lmin = float(np.linalg.eigvalsh(P)[0])
+    return {
+        "name": in_use,
+        "title": theorems[in_use].title,
+        "description": theorems[in_use].relation,
+        "abstraction": theorems[in_use].abstraction,
+        "epsilon": eps,
+        "epsilon_certified": res.epsilon,
+        "P": np.asarray(P).tolist(),
+        "P_choice": ctx.P_moment_name if in_use.startswith("exact_moment") else "certificate P",
+        "P_ranking": [list(x) for x in ctx.P_moment_ranking],
+        "level": None if eps is None else lmin * eps**2,
+        "x_s": np.asarray(ctx.x_s).tolist(),
     }

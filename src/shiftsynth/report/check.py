@@ -73,6 +73,7 @@ def analysis_json(a: Analysis, spec_path: str) -> dict:
         "grid_states": d["grid_states"],
         "grid": d["grid"],
         "initial": d["initial"],
+        "relation": d["relation"],
         "notes": list(a.notes),
     }
 
