@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shiftsynth.abstractor.certificate import certificate_from_given, search_certificate, verify_rate, drift_matrices
+from shiftsynth.abstractor.certificate import certificate_from_given, drift_matrices, search_certificate, verify_rate
 from shiftsynth.core.model import Diffusion, Inputs, LinearDrift, SwitchedDrift, System
 from shiftsynth.errors import CertificateError
 

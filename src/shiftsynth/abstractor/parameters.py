@@ -23,7 +23,7 @@ from shiftsynth.core.model import AbstractionParams, Inputs, System
 from shiftsynth.core.theorems import Analysis
 from shiftsynth.errors import CapacityError
 
-__all__ = ["DEFAULT_BUDGET", "analyse", "certified_epsilon", "noise_tolerance", "resolve_source"]
+__all__ = ["DEFAULT_BUDGET", "analyse", "certified_epsilon", "noise_tolerance", "resolve_source", "target_epsilon"]
 
 logger = logging.getLogger(__name__)
 
@@ -42,7 +42,7 @@ def _choose(theorems: dict, params: AbstractionParams, noisy: bool, eps_req) -> 
     if not cands:
         return None
     if eps_req is not None:
-        ok = [n for n in cands if theorems[n].sound.epsilon <= eps_req]
+        ok = [n for n in cands if theorems[n].sound.epsilon <= target_epsilon(n, eps_req, params)]
         if ok:
             cands = ok
     return min(cands, key=lambda n: theorems[n].sound.epsilon)
@@ -90,8 +90,8 @@ def analyse(
             f"budget of {budget:.3e} for a pass over outputs; choose a smaller N or raise the budget"
         )
     theorems = {}
-    for build in BUILDERS.values():
-        res = build(ctx, N0, eps_req)
+    for name, build in BUILDERS.items():
+        res = build(ctx, N0, target_epsilon(name, eps_req, params))
         theorems[res.name] = res
     in_use = _choose(theorems, params, ctx.noisy, eps_req)
     data = summary_data(ctx, N0, theorems, in_use)
@@ -111,6 +111,13 @@ def _moment_candidates(system, inputs, params, cert) -> list:
             continue
         out.append((f"LMI solution of minimal condition at rate {f:g} kappa_max", c.P))
     return out
+
+
+def target_epsilon(name: str, eps_req, params: AbstractionParams):
+    """Precision a condition must certify: ``eps`` for Sbar_q, ``eps - delta`` for S_q (labels use delta)."""
+    if eps_req is None or name not in PROBABILISTIC or params.outputs != "probabilistic" or params.delta is None:
+        return eps_req
+    return eps_req - params.delta
 
 
 def _horizon_for(ctx: Context, eps_req) -> int:
@@ -134,7 +141,7 @@ def _horizon_for(ctx: Context, eps_req) -> int:
         for name in family:
             if name == "exact_moment" or (ctx.noisy and name.startswith("corollary")):
                 continue
-            res = BUILDERS[name](ctx, 1, eps_req)
+            res = BUILDERS[name](ctx, 1, target_epsilon(name, eps_req, ctx.params))
             if res.sound.N is not None:
                 candidates.append(res.sound.N)
     return min(candidates) if candidates else min(ctx.params.max_N, _largest_affordable(ctx))

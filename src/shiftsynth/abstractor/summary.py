@@ -217,9 +217,12 @@ def _relation(ctx, theorems: dict, in_use) -> dict | None:
     res = theorems[in_use].sound
     P = ctx.P_moment if in_use.startswith("exact_moment") else ctx.P
     eps_req = ctx.params.epsilon
+    delta = ctx.params.delta if theorems[in_use].abstraction == "probabilistic" else None
+    if eps_req is not None and delta is not None:
+        eps_req = eps_req - delta  # S_q: the relation gets eps - delta, the labels delta
     eps = res.epsilon
-    if eps is not None and eps_req is not None and eps <= eps_req:
-        eps = eps_req  # any larger level is invariant too: use the requested precision
+    if eps is not None and eps_req is not None and eps <= eps_req and in_use.startswith("exact_moment"):
+        eps = eps_req  # any larger level of R_c is invariant too: use the requested precision
     lmin = float(np.linalg.eigvalsh(P)[0])
     return {
         "name": in_use,
@@ -232,5 +235,6 @@ def _relation(ctx, theorems: dict, in_use) -> dict | None:
         "P_choice": ctx.P_moment_name if in_use.startswith("exact_moment") else "certificate P",
         "P_ranking": [list(x) for x in ctx.P_moment_ranking],
         "level": None if eps is None else lmin * eps**2,
+        "delta": delta,
         "x_s": np.asarray(ctx.x_s).tolist(),
     }

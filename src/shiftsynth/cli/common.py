@@ -29,21 +29,24 @@ def add_spec_argument(p) -> None:
 
 
 def with_overrides(spec: Spec, args) -> Spec:
-    """Apply ``--N`` / ``--epsilon`` overrides to a spec."""
-    N = getattr(args, "N", None)
-    eps = getattr(args, "epsilon", None)
-    if N is None and eps is None:
+    """Apply ``--N`` / ``--epsilon`` (and ``--outputs`` / ``--delta`` where offered) to a spec."""
+    changes = {}
+    for name in ("N", "epsilon", "outputs", "delta"):
+        value = getattr(args, name, None)
+        if value is not None:
+            changes[name] = value
+    if not changes:
         return spec
-    if N is not None and N < 1:
-        raise SpecError(f"--N must be >= 1; got {N}")
-    if eps is not None and eps <= 0:
-        raise SpecError(f"--epsilon must be > 0; got {eps}")
+    if changes.get("N", 1) < 1:
+        raise SpecError(f"--N must be >= 1; got {changes['N']}")
+    for name in ("epsilon", "delta"):
+        if name in changes and changes[name] <= 0:
+            raise SpecError(f"--{name} must be > 0; got {changes[name]}")
     a = spec.abstraction
     fields = {f: getattr(a, f) for f in a.__dataclass_fields__}
-    if N is not None:
-        fields["N"] = N
-    if eps is not None:
-        fields["epsilon"] = eps
+    fields.update(changes)
+    if fields["outputs"] == "probabilistic" and fields["delta"] is None:
+        raise SpecError("probabilistic outputs need a delta ([abstraction].delta or --delta)")
     new = AbstractionParams(**fields)
     return Spec(
         spec.path,

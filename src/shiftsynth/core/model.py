@@ -283,6 +283,10 @@ class AbstractionParams:
         Monte Carlo precision for S_q labels of nonlinear systems.
     samples : int
         Monte Carlo sample count M.
+    confidence : float
+        Confidence ``1 - pi`` asked of the sample-count theorem.
+    seed : int
+        Seed of every random stream.
     precision : {"float64", "float32"}
     relation : {"auto", "exact-moment", "theorem1", "theorem2", "theorem3", "theorem4"}
         Which sound condition defines the relation in use.
@@ -298,6 +302,7 @@ class AbstractionParams:
     delta: float | None = None
     theta: float = 0.05
     samples: int = 2000
+    confidence: float = 0.95
     seed: int = 0
     precision: Literal["float64", "float32"] = "float64"
     relation: str = "auto"

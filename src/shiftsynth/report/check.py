@@ -31,6 +31,9 @@ def verdict(a: Analysis) -> tuple[bool, str]:
         return False, "no sound condition certifies any precision for this system"
     res = a.theorems[a.in_use].sound
     eps = res.epsilon
+    rel = a.data.get("relation") or {}
+    if rel.get("delta") is not None and eps is not None:
+        eps = eps + rel["delta"]  # S_q: relation precision plus the label inflation
     if eps_req is None:
         return True, f"certified: eps = {_g(eps)} at N = {a.N} by {a.theorems[a.in_use].title}"
     if eps is not None and eps <= eps_req:

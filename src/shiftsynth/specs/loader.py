@@ -51,6 +51,7 @@ _ABSTRACTION = (
     "delta",
     "theta",
     "samples",
+    "confidence",
     "seed",
     "precision",
     "relation",
@@ -370,11 +371,19 @@ def _read_abstraction(r: Reader, n: int) -> AbstractionParams:
         delta=delta,
         theta=r.number("abstraction.theta", 0.05, positive=True),
         samples=r.number("abstraction.samples", 2000, positive=True, integer=True),
+        confidence=_confidence(r),
         seed=r.number("abstraction.seed", 0, nonnegative=True, integer=True),
         precision=r.string("abstraction.precision", "float64", ("float64", "float32")),
         relation=r.string("abstraction.relation", "auto", _RELATIONS),
         max_N=r.number("abstraction.max_N", 200, positive=True, integer=True),
     )
+
+
+def _confidence(r: Reader) -> float:
+    c = r.number("abstraction.confidence", 0.95, positive=True)
+    if c >= 1:
+        raise r.error("abstraction.confidence", f"must be in (0, 1); got {c!r}")
+    return c
 
 
 def _read_specification(r: Reader, propositions) -> Specification | None:

@@ -1,0 +1,260 @@
+"""Build the labelled abstraction: outputs and labels in chunks, never all states' floats at once.
+
+:func:`build_abstraction` is the abstractor's entry point for later stages. It
+estimates the memory first (and refuses before allocating), then walks the
+prefix tree chunk by chunk, labelling each chunk's outputs and discarding them
+unless asked to keep them.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from shiftsynth.abstractor.dynamics import letter_names
+from shiftsynth.abstractor.labels import LabelStats, label_letters, label_moments, label_points
+from shiftsynth.abstractor.memory import StageMeter, check_fits, estimate_abstraction
+from shiftsynth.abstractor.moments import noise_maps
+from shiftsynth.abstractor.outputs import iter_outputs, one_step
+from shiftsynth.abstractor.qoutputs import iter_moments
+from shiftsynth.abstractor.rounding import float32_error_bound
+from shiftsynth.core.abstraction import Abstraction, label_dtype
+from shiftsynth.core.model import AbstractionParams, Inputs, Proposition, System
+from shiftsynth.core.shift import ShiftSystem
+from shiftsynth.errors import UnsupportedError
+
+__all__ = ["Built", "build_abstraction"]
+
+logger = logging.getLogger(__name__)
+
+#: rows per chunk of outputs (a few MB of float64 per chunk)
+CHUNK_ROWS = 1 << 16
+
+
+@dataclass
+class Built:
+    """An abstraction with the data that produced it.
+
+    Parameters
+    ----------
+    abstraction : Abstraction
+    outputs : ndarray, shape (n_states, n), or None
+        Noise-free outputs (means for S_q), when kept.
+    variances : ndarray, shape (n_states, n), or None
+        Output variances (S_q, linear systems), when kept.
+    stats : dict
+        Label statistics, timings and memory (JSON-ready).
+    """
+
+    abstraction: Abstraction
+    outputs: np.ndarray | None
+    variances: np.ndarray | None
+    stats: dict
+
+
+def build_abstraction(
+    system: System,
+    inputs: Inputs,
+    params: AbstractionParams,
+    propositions: tuple[Proposition, ...],
+    relation: dict,
+    N: int,
+    *,
+    keep_outputs: bool = False,
+    memory_limit: int | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Built:
+    """Compute labels (and optionally outputs) of all ``L^N`` symbolic states.
+
+    Parameters
+    ----------
+    system : System
+    inputs : Inputs
+    params : AbstractionParams
+        ``outputs``, ``labelling``, ``delta``, ``precision``, ``source`` are used.
+    propositions : tuple of Proposition
+    relation : dict
+        The relation in use (from the parameter engine): ``epsilon``, ``x_s``, ``P``, ``name``.
+    N : int
+    keep_outputs : bool
+        Keep all outputs in memory (for exports, refinement, ``--out``).
+    memory_limit : int, optional
+        Bytes allowed (default: 90 % of the available memory).
+    progress : callable, optional
+        Called with the fraction of states done.
+
+    Returns
+    -------
+    Built
+
+    Raises
+    ------
+    CapacityError
+        Before allocating, when the estimate exceeds the limit.
+    """
+    L = inputs.n_letters
+    shift = ShiftSystem(L, N, inputs.n_modes, inputs.n_adversarial, letter_names(inputs))
+    names = tuple(p.name for p in propositions)
+    dt = label_dtype(len(names))
+    out_props = [(p.name, p.region) for p in propositions if not p.over_inputs]
+    mode_props = [(p.name, p.region) for p in propositions if p.over_inputs]
+    out_bits = [1 << names.index(n) for n, _ in out_props]
+    mode_bits = [1 << names.index(n) for n, _ in mode_props]
+    itemsize = 4 if params.precision == "float32" else 8
+    probabilistic = params.outputs == "probabilistic"
+    est = estimate_abstraction(
+        n_letters=L,
+        N=N,
+        n=system.n,
+        n_props=len(names),
+        keep_outputs=keep_outputs,
+        itemsize=itemsize,
+        chunk_rows=min(CHUNK_ROWS, L**N),
+        outputs=params.outputs,
+        samples=params.samples,
+        linear=system.is_linear,
+    )
+    check_fits(
+        est,
+        limit=memory_limit,
+        what=f"abstracting {L}^{N} = {L**N:,} states",
+        suggestion=_suggestion(L, N, keep_outputs, itemsize),
+    )
+    meter = StageMeter()
+    x_s = np.asarray(relation["x_s"], float)
+    eps = relation.get("epsilon")
+    with meter.stage("maps"):
+        onestep = one_step(system, inputs, params.tau, probe=x_s[None])
+    labels = np.zeros(L**N, dt)
+    outputs = np.empty((L**N, system.n), np.float32 if itemsize == 4 else np.float64) if keep_outputs else None
+    variances = None
+    stats = LabelStats([n for n, _ in out_props])
+    round_err = 0.0
+    if probabilistic:
+        labelling, variances = _label_probabilistic(
+            system, inputs, params, onestep, x_s, N, out_props, out_bits, labels, outputs, stats, meter, keep_outputs, progress
+        )
+    else:
+        if itemsize == 4:
+            if onestep.affine is None:
+                raise UnsupportedError(
+                    "float32 outputs are supported for linear-type systems only (the bound uses the affine maps)"
+                )
+            round_err = float32_error_bound(onestep.affine, x_s, np.asarray(relation["P"], float), N)
+        robust = None
+        if params.labelling == "robust":
+            if eps is None:
+                raise UnsupportedError("robust labels need a certified precision; no sound condition certifies one")
+            robust = eps + round_err
+        labelling = params.labelling
+        dtype = np.float32 if itemsize == 4 else np.float64
+        with meter.stage("outputs and labels"):
+            done = 0
+            for start, Y in iter_outputs(onestep, x_s, N, max_rows=CHUNK_ROWS, dtype=dtype):
+                chunk = label_points(Y, out_props, out_bits, robust_eps=robust, stats=stats)
+                labels[start : start + len(Y)] = chunk.astype(dt)
+                if outputs is not None:
+                    outputs[start : start + len(Y)] = Y
+                done += len(Y)
+                if progress is not None:
+                    progress(done / L**N)
+    letters = label_letters(mode_props, mode_bits, inputs.n_modes, inputs.n_adversarial, dt)
+    eps_total = None if eps is None else eps + round_err
+    notes = _notes(params, stats, out_props, eps_total, probabilistic)
+    info = {
+        "n_states": L**N,
+        "n_transitions": L ** (N + 1),
+        "memory_estimate_bytes": est.total,
+        "memory_estimate": est.describe(),
+        "rounding_error": round_err,
+        "precision_dtype": params.precision,
+        "stages": meter.to_json(),
+        "labels": stats.to_json(),
+    }
+    ab = Abstraction(
+        shift,
+        names,
+        labels,
+        letters,
+        epsilon=eps_total,
+        output_props=tuple(n for n, _ in out_props),
+        letter_names=shift.letter_names,
+        relation=dict(relation),
+        labelling=labelling,
+        label_notes=notes,
+        x_s=x_s,
+        tau=params.tau,
+        info=info,
+    )
+    return Built(ab, outputs, variances, info)
+
+
+def _label_probabilistic(
+    system, inputs, params, onestep, x_s, N, out_props, out_bits, labels, outputs, stats, meter, keep, progress
+):
+    if params.delta is None:
+        raise UnsupportedError("probabilistic outputs need [abstraction].delta")
+    if not system.is_linear:
+        from shiftsynth.abstractor.montecarlo import label_monte_carlo
+
+        with meter.stage("Monte Carlo outputs and labels"):
+            return label_monte_carlo(system, inputs, params, onestep, x_s, N, out_props, out_bits, labels, outputs, stats), None
+    noise = noise_maps(onestep.affine, system.diffusion, params.tau, discrete=system.time == "discrete")
+    variances = np.empty((len(labels), system.n)) if keep else None
+    total = len(labels)
+    with meter.stage("moments and labels"):
+        done = 0
+        for start, mean, var in iter_moments(onestep, noise, x_s, N, max_rows=1 << 15):
+            trace = var.sum(axis=1)
+            chunk = label_moments(mean, var, trace, out_props, out_bits, delta=params.delta, stats=stats)
+            labels[start : start + len(mean)] = chunk.astype(labels.dtype)
+            if outputs is not None:
+                outputs[start : start + len(mean)] = mean
+                variances[start : start + len(mean)] = var
+            done += len(mean)
+            if progress is not None:
+                progress(done / total)
+    return "moment-bound", variances
+
+
+def _notes(params: AbstractionParams, stats: LabelStats, out_props, eps, probabilistic: bool) -> dict:
+    notes = {}
+    e = "eps" if eps is None else f"eps = {eps:.4g}"
+    for name, _ in out_props:
+        if probabilistic:
+            if stats.count[name] == 0:
+                lower = stats.min_std
+                if np.isfinite(lower) and lower > params.delta:
+                    notes[name] = (
+                        f"no state is labelled {name}: the output standard deviation is at least {lower:.3g} "
+                        f"for every state, which exceeds delta = {params.delta:g}, so d(H_q(x), {name}) > delta"
+                    )
+                else:
+                    best = stats.min_upper.get(name, np.inf)
+                    notes[name] = (
+                        f"no state is labelled {name}: the smallest distance bound is {best:.3g} > delta = {params.delta:g}"
+                    )
+            else:
+                notes[name] = (
+                    f"{name} on states with d(H_q(x), {name}) <= delta = {params.delta:g} (exact-moment upper bound "
+                    f"sqrt(tr Cov + dist_2(m, A)^2)); the concrete system is then within {e} + delta of {name}"
+                )
+        elif params.labelling == "robust":
+            notes[name] = (
+                f"{name} on states whose output's {e} ball lies in {name}: guarantees {name} itself (noise-free systems)"
+            )
+        else:
+            notes[name] = f"{name} on states whose output lies in {name}: guarantees the {e} inflation of {name}"
+    return notes
+
+
+def _suggestion(L: int, N: int, keep: bool, itemsize: int) -> str:
+    tips = [f"a smaller N ({L}^{N - 1} = {L ** (N - 1):,} states needs about 1/{L} of this)"]
+    if keep:
+        tips.append("not keeping all outputs (labels are computed in chunks)")
+        if itemsize == 8:
+            tips.append("precision = 'float32'")
+    return "try " + ", or ".join(tips)
