@@ -233,3 +233,45 @@ def test_request_that_cannot_fit_is_refused_fast(traffic_prepared):
     assert time.perf_counter() - t < 1.0
     with pytest.raises(CapacityError, match="more than the 1 MB available"):
         build_abstraction(spec.system, spec.inputs, spec.abstraction, spec.propositions, rel, 8, memory_limit=2**20)
+
+
+# -- command line -------------------------------------------------------------------------------
+def test_abstract_cli_writes_labels_and_outputs(tmp_path, capsys, examples):
+    import json
+
+    from shiftsynth.cli.main import main
+
+    out = tmp_path / "abs"
+    assert main(["abstract", str(examples / "traffic_discrete.toml"), "--N", "6", "--json", "--out", str(out)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["n_states"] == 3**6 and doc["n_transitions"] == 3**7
+    data = np.load(out / "abstraction.npz")
+    Y = np.load(out / "outputs.npy")
+    assert Y.shape == (729, 5) and data["state_labels"].shape == (729,)
+    bit = 1 << list(data["prop_names"]).index("safe")
+    safe = (data["state_labels"] & bit) != 0
+    assert int(safe.sum()) == doc["label_counts"]["safe"]
+    np.testing.assert_array_equal(safe, np.all((Y > 0) & (Y < 15), axis=1))
+    assert json.loads((out / "abstraction.json").read_text())["label_counts"] == doc["label_counts"]
+    for stage in doc["stages"].values():
+        assert stage["seconds"] >= 0
+
+
+def test_abstract_cli_monte_carlo_nonlinear(capsys, examples):
+    import json
+
+    from shiftsynth.cli.main import main
+
+    assert (
+        main(
+            ["abstract", str(examples / "nonlinear.toml"), "--outputs", "probabilistic", "--delta", "0.15", "--N", "2", "--json"]
+        )
+        == 0
+    )
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["labelling"] == "monte-carlo"
+    sc = doc["labels"]["sample_count"]["safe"]
+    # the theorem's M is astronomically large here: the report says so, with the confidence M = 2000 gives
+    assert sc["log10_M_required"] > 10 and sc["confidence_with_M"] == 0.0
+    assert "sample-count theorem asks M = 10^" in doc["label_notes"]["safe"]
+    assert doc["label_counts"]["safe"] > 0

@@ -163,7 +163,7 @@ def build_abstraction(
                     progress(done / L**N)
     letters = label_letters(mode_props, mode_bits, inputs.n_modes, inputs.n_adversarial, dt)
     eps_total = None if eps is None else eps + round_err
-    notes = _notes(params, stats, out_props, eps_total, probabilistic)
+    notes = _notes(params, stats, out_props, eps_total, probabilistic, labelling)
     info = {
         "n_states": L**N,
         "n_transitions": L ** (N + 1),
@@ -220,7 +220,7 @@ def _label_probabilistic(
     return "moment-bound", variances
 
 
-def _notes(params: AbstractionParams, stats: LabelStats, out_props, eps, probabilistic: bool) -> dict:
+def _notes(params: AbstractionParams, stats: LabelStats, out_props, eps, probabilistic: bool, labelling: str) -> dict:
     notes = {}
     e = "eps" if eps is None else f"eps = {eps:.4g}"
     for name, _ in out_props:
@@ -237,6 +237,14 @@ def _notes(params: AbstractionParams, stats: LabelStats, out_props, eps, probabi
                     notes[name] = (
                         f"no state is labelled {name}: the smallest distance bound is {best:.3g} > delta = {params.delta:g}"
                     )
+            elif labelling == "monte-carlo":
+                sc = getattr(stats, "sample_count", {}).get(name, {})
+                notes[name] = (
+                    f"{name} on states with the Monte Carlo estimate d^r_M(H_q(x), {name}) <= delta - theta = "
+                    f"{params.delta - params.theta:g}; the sample-count theorem asks M = 10^{sc.get('log10_M_required', 0):.1f} "
+                    f"samples for confidence {params.confidence:g}; the {params.samples} samples used give confidence "
+                    f"{sc.get('confidence_with_M', 0):.3g} (Euler-Maruyama bias not included)"
+                )
             else:
                 notes[name] = (
                     f"{name} on states with d(H_q(x), {name}) <= delta = {params.delta:g} (exact-moment upper bound "

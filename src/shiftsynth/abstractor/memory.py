@@ -102,6 +102,7 @@ def estimate_abstraction(
             parts["moment work"] = chunk_rows * (n * n * 8) * 6
         else:
             parts["Monte Carlo samples"] = states * max(samples, 1) * n * 8 * 3
+            parts["Monte Carlo distance work"] = 2 * 2**22 * 8
     return MemoryEstimate(parts)
 
 

@@ -25,7 +25,8 @@ def label_monte_carlo(system, inputs, params, onestep, x_s, N, out_props, out_bi
     Returns the labelling name; fills ``labels`` (and ``outputs`` with sample means) in place and adds
     ``stats.sample_count`` per proposition.
     """
-    substeps = max(onestep.substeps, 1)
+    # Euler-Maruyama substeps: enough for the weak error to be small against theta, not the RK4 count
+    substeps = int(min(max(onestep.substeps, 10), 50))
     samples = monte_carlo_outputs(system, inputs, x_s, N, params.tau, samples=params.samples, substeps=substeps, seed=params.seed)
     if outputs is not None:
         outputs[:] = samples.mean(axis=1)

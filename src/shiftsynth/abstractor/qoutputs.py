@@ -206,11 +206,18 @@ def mc_distance(samples: np.ndarray, region, r: float, q: int = 2) -> np.ndarray
     ndarray, shape (S,)
     """
     grid = _grid(region, r)
-    best = np.full(samples.shape[0], np.inf)
-    for start in range(0, len(grid), 256):
-        a = grid[start : start + 256]
-        d = np.abs(samples[:, None, :, :] - a[None, :, None, :]).max(axis=-1) ** q  # (S, G, M)
-        best = np.minimum(best, d.mean(axis=-1).min(axis=1))
+    S, M, n = samples.shape
+    best = np.full(S, np.inf)
+    comps = [np.ascontiguousarray(samples[:, :, j]) for j in range(n)]  # (S, M) each
+    step = max(1, int(2**22 // max(S * M, 1)))  # keep the (S, block, M) temporaries near 32 MB
+    for start in range(0, len(grid), step):
+        a = grid[start : start + step]
+        # infinity norm by elementwise maxima over the (few) components: fast, no reduction over a short axis
+        acc = np.abs(comps[0][:, None, :] - a[None, :, 0, None])
+        for j in range(1, n):
+            np.maximum(acc, np.abs(comps[j][:, None, :] - a[None, :, j, None]), out=acc)
+        np.power(acc, q, out=acc)
+        best = np.minimum(best, acc.mean(axis=2).min(axis=1))
     return best ** (1.0 / q)
 
 
