@@ -1,0 +1,411 @@
+"""Parse LTL formulas (lark grammar ``ltl.lark``) into a frozen AST with spans.
+
+Grammar and precedence are documented in ``docs/ltl.md``: propositions,
+``true``, ``false``, ``!``, ``&``, ``|``, ``->``, ``<->``, ``X``, ``F``, ``G``,
+``U``, ``W``, ``R``, ``M`` and parentheses; ``<->`` binds loosest, then ``->``
+(right-associative), ``|``, ``&``, the binary temporal operators
+(right-associative), and the prefix operators bind tightest.
+
+Examples
+--------
+>>> f = parse_formula("G (req -> F grant)", ("req", "grant"))
+>>> f
+Globally(arg=Implies(left=Prop(name='req'), right=Finally(arg=Prop(name='grant'))))
+>>> str(f), f.span
+('G (req -> F grant)', Span(line=1, column=1, end_line=1, end_column=19))
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from functools import cache
+
+from lark import Lark, Tree, UnexpectedInput
+
+from shiftsynth.errors import SpecNameError, SpecSyntaxError, UnsupportedError
+
+__all__ = [
+    "And",
+    "Const",
+    "Finally",
+    "Formula",
+    "Globally",
+    "Iff",
+    "Implies",
+    "Next",
+    "Not",
+    "Or",
+    "Prop",
+    "Release",
+    "Span",
+    "StrongRelease",
+    "Until",
+    "WeakUntil",
+    "format_formula",
+    "formula_props",
+    "parse_formula",
+]
+
+#: deepest nesting of operators accepted (keeps every later recursion shallow)
+MAX_DEPTH = 200
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """Where a subformula sits: 1-based, ``end_column`` one past the last character."""
+
+    line: int
+    column: int
+    end_line: int
+    end_column: int
+
+
+class Formula:
+    """Base class of the LTL AST nodes (frozen dataclasses; equality ignores spans)."""
+
+    __slots__ = ()
+
+    def __str__(self) -> str:
+        return format_formula(self)
+
+
+def _node(cls):
+    return dataclass(frozen=True, slots=True)(cls)
+
+
+@_node
+class Prop(Formula):
+    """An atomic proposition."""
+
+    name: str
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Const(Formula):
+    """``true`` or ``false``."""
+
+    value: bool
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Not(Formula):
+    """``! arg``."""
+
+    arg: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Next(Formula):
+    """``X arg``: arg holds at the next position."""
+
+    arg: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Finally(Formula):
+    """``F arg``: arg holds now or later."""
+
+    arg: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Globally(Formula):
+    """``G arg``: arg holds now and always."""
+
+    arg: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class And(Formula):
+    """``left & right``."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Or(Formula):
+    """``left | right``."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Implies(Formula):
+    """``left -> right``."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Iff(Formula):
+    """``left <-> right``."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Until(Formula):
+    """``left U right``: right eventually holds and left holds until then."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class WeakUntil(Formula):
+    """``left W right``: ``left U right`` or ``G left``."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class Release(Formula):
+    """``left R right``: right holds up to and including the first left (or forever)."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+@_node
+class StrongRelease(Formula):
+    """``left M right``: ``left R right`` and left eventually holds."""
+
+    left: Formula
+    right: Formula
+    span: Span | None = field(default=None, compare=False, repr=False)
+
+
+_UNARY = {"not": Not, "next": Next, "finally": Finally, "globally": Globally}
+_BINARY = {
+    "and": And,
+    "or": Or,
+    "implies": Implies,
+    "iff": Iff,
+    "until": Until,
+    "weak_until": WeakUntil,
+    "release": Release,
+    "strong_release": StrongRelease,
+}
+_SYMBOL = {Not: "!", Next: "X", Finally: "F", Globally: "G", And: "&", Or: "|", Implies: "->", Iff: "<->"}
+_SYMBOL.update({Until: "U", WeakUntil: "W", Release: "R", StrongRelease: "M"})
+# binding strength for printing: higher binds tighter (the grammar's ladder)
+_LEVEL = {Iff: 1, Implies: 2, Or: 3, And: 4, Until: 5, WeakUntil: 5, Release: 5, StrongRelease: 5}
+
+
+@cache
+def _parser() -> Lark:
+    # the basic lexer reads "Fa" as one proposition everywhere (the contextual
+    # lexer would read "a Ub" as "a U b" but "Ub" alone as a proposition)
+    return Lark.open_from_package("shiftsynth.specs", "ltl.lark", parser="lalr", lexer="basic", propagate_positions=True)
+
+
+# -- parsing -----------------------------------------------------------------------
+class _Where:
+    """Maps offsets in the formula text to positions in the file."""
+
+    def __init__(self, text: str, path, line, column) -> None:
+        self.text, self.path = text, path
+        self.line0 = line
+        self.col0 = 1 if column is None else column
+        self.starts = [0] + [m.end() for m in re.finditer("\n", text)]
+
+    def local(self, pos: int) -> tuple[int, int]:
+        ln = max(i for i, s in enumerate(self.starts) if s <= pos)
+        return ln + 1, pos - self.starts[ln] + 1
+
+    def file(self, fline: int, fcol: int) -> tuple[int, int]:
+        line = fline if self.line0 is None else self.line0 + fline - 1
+        col = self.col0 + fcol - 1 if fline == 1 else fcol
+        return line, col
+
+    def span(self, meta_or_tok) -> Span:
+        m = meta_or_tok
+        a = self.file(m.line, m.column)
+        b = self.file(m.end_line, m.end_column)
+        return Span(a[0], a[1], b[0], b[1])
+
+    def source_line(self, fline: int) -> str:
+        return self.text.split("\n")[fline - 1].rstrip("\r")
+
+
+def parse_formula(
+    text: str,
+    props: Iterable[str] | None,
+    *,
+    path: str | None = None,
+    line: int | None = None,
+    column: int | None = None,
+) -> Formula:
+    """Parse an LTL formula over the given propositions.
+
+    Parameters
+    ----------
+    text : str
+        The formula, e.g. ``"G (open -> F closed)"``.
+    props : iterable of str or None
+        Declared propositions; ``None`` accepts any identifier.
+    path : str, optional
+        File named in error messages.
+    line, column : int, optional
+        1-based position of the formula's first character in that file; error
+        positions and spans are shifted by it.
+
+    Returns
+    -------
+    Formula
+
+    Raises
+    ------
+    SpecSyntaxError
+        When the text does not parse: ``file:line:column: syntax error:
+        unexpected ...``, the line with a caret, what was expected, and a hint
+        for common slips such as ``&&``.
+    SpecNameError
+        For a proposition that is not declared.
+    UnsupportedError
+        When operators nest deeper than 200 levels.
+
+    Examples
+    --------
+    >>> parse_formula("G (a && b)", ("a", "b"))
+    Traceback (most recent call last):
+    ...
+    shiftsynth.errors.SpecSyntaxError: 1:6: syntax error: unexpected '&'
+        G (a && b)
+             ^
+    expected a proposition, 'true', '!', 'G', 'F', 'X' or '('
+    hint: '&&' is not an operator; write '&'
+    """
+    where = _Where(text, path, line, column)
+    try:
+        tree = _parser().parse(text)
+    except UnexpectedInput as err:
+        from shiftsynth.specs.ltlerr import syntax_error
+
+        raise syntax_error(err, where, _parser()) from None
+    formula = _build(tree, where)
+    if props is not None:
+        _check_props(formula, tuple(props), where)
+    return formula
+
+
+def _build(tree: Tree, where: _Where) -> Formula:
+    """Convert the lark tree to AST nodes without recursion (post-order)."""
+    done: dict[int, Formula] = {}
+    stack: list[tuple[Tree, int]] = [(tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise UnsupportedError(f"formula nests operators more than {MAX_DEPTH} levels deep")
+        kids = [c for c in node.children if isinstance(c, Tree)]
+        if any(id(k) not in done for k in kids):
+            stack.append((node, depth))
+            stack.extend((k, depth + 1) for k in kids if id(k) not in done)
+            continue
+        done[id(node)] = _make(node, [done[id(k)] for k in kids], where)
+    return done[id(tree)]
+
+
+def _make(node: Tree, args: list[Formula], where: _Where) -> Formula:
+    kind = node.data
+    span = where.span(node.meta)
+    if kind == "prop":
+        return Prop(str(node.children[0]), span)
+    if kind == "const":
+        return Const(str(node.children[0]) == "true", span)
+    if kind == "atom":  # parenthesised: keep the inner node (its own span)
+        return args[0]
+    if kind in _UNARY:
+        return _UNARY[kind](args[0], span)
+    return _BINARY[kind](args[0], args[1], span)
+
+
+def _check_props(formula: Formula, props: tuple[str, ...], where: _Where) -> None:
+    for p in _walk(formula):
+        if isinstance(p, Prop) and p.name not in props:
+            from shiftsynth.specs.ltlerr import unknown_prop
+
+            raise unknown_prop(p, props, where)
+
+
+def _walk(f: Formula):
+    """Yield the nodes of ``f`` in text order (pre-order, left to right)."""
+    stack = [f]
+    while stack:
+        node = stack.pop()
+        yield node
+        if isinstance(node, Not | Next | Finally | Globally):
+            stack.append(node.arg)
+        elif not isinstance(node, Prop | Const):
+            stack.extend((node.right, node.left))
+
+
+def formula_props(formula: Formula) -> tuple[str, ...]:
+    """Return the propositions of ``formula`` in order of first appearance.
+
+    Examples
+    --------
+    >>> formula_props(parse_formula("G (b -> F a) & b", None))
+    ('b', 'a')
+    """
+    seen: dict[str, None] = {}
+    for node in _walk(formula):
+        if isinstance(node, Prop):
+            seen.setdefault(node.name, None)
+    return tuple(seen)
+
+
+# -- printing --------------------------------------------------------------------------
+def format_formula(formula: Formula) -> str:
+    """Return ``formula`` as text with the fewest parentheses the grammar needs.
+
+    Examples
+    --------
+    >>> format_formula(parse_formula("((a U b) U c) & (d -> (e -> f))", None))
+    '(a U b) U c & (d -> e -> f)'
+    """
+    return _fmt(formula, 0)
+
+
+def _fmt(f: Formula, outer: int) -> str:
+    if isinstance(f, Prop):
+        return f.name
+    if isinstance(f, Const):
+        return "true" if f.value else "false"
+    if isinstance(f, Not | Next | Finally | Globally):
+        return f"{_SYMBOL[type(f)]}{'' if isinstance(f, Not) else ' '}{_fmt(f.arg, 6)}"
+    level = _LEVEL[type(f)]
+    left_assoc = isinstance(f, And | Or)
+    left = _fmt(f.left, level if left_assoc else level + 1)
+    right = _fmt(f.right, level + 1 if left_assoc else level)
+    text = f"{left} {_SYMBOL[type(f)]} {right}"
+    return f"({text})" if level < outer else text
+
+
+def children(f: Formula) -> Sequence[Formula]:
+    """Return the direct subformulas of ``f``."""
+    if isinstance(f, Prop | Const):
+        return ()
+    if isinstance(f, Not | Next | Finally | Globally):
+        return (f.arg,)
+    return (f.left, f.right)
