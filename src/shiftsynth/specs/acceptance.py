@@ -218,12 +218,20 @@ def _compact(prio: np.ndarray) -> np.ndarray:
 
 def _lar(props, delta, initial, tree, name) -> DeterministicAutomaton:
     """Latest appearance record: any Emerson-Lei condition as max-even parity."""
+    leaves: list[np.ndarray] = []
+    _collect(tree, leaves)
     masks: list[np.ndarray] = []
-    _collect(tree, masks)
+    index: dict[int, int] = {}
+    for m in leaves:  # equal masks are one set
+        j = next((i for i, o in enumerate(masks) if np.array_equal(o, m)), len(masks))
+        if j == len(masks):
+            masks.append(m)
+        index[id(m)] = j
     k = len(masks)
     if k > 5:
-        raise UnsupportedError(f"the acceptance condition combines {k} sets; converting more than 5 to parity is not supported")
-    index = {id(m): j for j, m in enumerate(masks)}
+        raise UnsupportedError(
+            f"the acceptance condition combines {k} distinct sets; shiftsynth converts at most 5 to parity"
+        )
     bits = sum((m.astype(np.int64) << j for j, m in enumerate(masks)), np.zeros(delta.shape, np.int64))
     L = delta.shape[1]
     start = (int(initial), tuple(range(k)))

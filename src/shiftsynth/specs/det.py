@@ -275,7 +275,8 @@ def build_product(fac: Factory, prog: Progression, tree: tuple):
     """
     leaves: list = []
     skel = _leaves(tree, leaves)
-    parts = [_part(fac, prog, leaf) for leaf in leaves]
+    built: dict[tuple, _Part] = {}  # a part used twice (e.g. by <->) is built once
+    parts = [built.setdefault(leaf, _part(fac, prog, leaf)) if leaf not in built else built[leaf] for leaf in leaves]
     L = len(prog.letters)
     sizes = [p.delta.shape[0] for p in parts]
     if float(np.prod(np.array(sizes, dtype=float))) >= 2.0**62:

@@ -1,0 +1,74 @@
+"""Storm (which bundles Spot) model-checks a DTMC encoding a lasso; it must agree with our automata."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from conftest import has_module
+from ltl_reference import combination, fragment, random_formula, random_lasso, render, render_storm
+
+from shiftsynth.errors import UnsupportedError
+from shiftsynth.specs import translate
+
+pytestmark = [pytest.mark.storm, pytest.mark.skipif(not has_module("stormpy"), reason="stormpy is not installed")]
+PROPS = ("a", "b", "c")
+
+
+def _lasso_dtmc(prefix, cycle, props):
+    """DTMC with one state per lasso position, probability 1 to the next position, labels per letter."""
+    import stormpy
+
+    word = prefix + cycle
+    m = len(word)
+    b = stormpy.datastructures.SparseMatrixBuilder[float](rows=m, columns=m, entries=m, force_dimensions=True)
+    for i in range(m):
+        b.add_next_value(i, i + 1 if i + 1 < m else len(prefix), 1.0)
+    lab = stormpy.models.StateLabeling(m)
+    lab.add_label("init")
+    lab.add_label_to_state("init", 0)
+    for j, p in enumerate(props):
+        lab.add_label(p)
+        for i, letter in enumerate(word):
+            if letter >> j & 1:
+                lab.add_label_to_state(p, i)
+    comp = stormpy.models.SparseModelComponents[float](transition_matrix=b.build(), state_labeling=lab)
+    return stormpy.models.SparseDtmc[float](comp)
+
+
+def _storm_holds(f, prefix, cycle, props) -> bool:
+    import stormpy
+
+    model = _lasso_dtmc(prefix, cycle, props)
+    prop = stormpy.parse_properties(f"P=? [ {render_storm(f)} ]")[0]
+    value = stormpy.model_checking(model, prop, environment=stormpy.Environment()).get_value(0)
+    assert value in (0.0, 1.0) or abs(value - round(value)) < 1e-9
+    return round(value) == 1
+
+
+def _formulas(rng, n):
+    for _ in range(n):
+        r = rng.random()
+        if r < 0.4:
+            yield random_formula(rng, PROPS, rng.randint(1, 5))
+        elif r < 0.75:
+            yield fragment(rng, PROPS, rng.randint(1, 5))
+        else:
+            yield combination(rng, PROPS[:2], rng.randint(1, 2))
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_storm_agrees_with_our_automata(seed):
+    rng = random.Random(777 + seed)
+    for f in _formulas(rng, 5):
+        nba = translate(render(f), PROPS, deterministic=False)
+        try:
+            dba = translate(render(f), PROPS)
+        except UnsupportedError:
+            dba = None
+        for _ in range(4):
+            prefix, cycle = random_lasso(rng, 8, 3, 3)
+            want = _storm_holds(f, prefix, cycle, PROPS)
+            assert nba.accepts_lasso(prefix, cycle) == want, (render(f), prefix, cycle)
+            if dba is not None:
+                assert dba.accepts_lasso(prefix, cycle) == want, (render(f), prefix, cycle)
