@@ -36,12 +36,18 @@ def _lasso_dtmc(prefix, cycle, props):
     return stormpy.models.SparseDtmc[float](comp)
 
 
-def _storm_holds(f, prefix, cycle, props) -> bool:
+def _storm_holds(f, prefix, cycle, props) -> bool | None:
+    """Storm's verdict, or None where Storm itself fails (its HOA reader rejects some of Spot's parity output)."""
     import stormpy
 
     model = _lasso_dtmc(prefix, cycle, props)
     prop = stormpy.parse_properties(f"P=? [ {render_storm(f)} ]")[0]
-    value = stormpy.model_checking(model, prop, environment=stormpy.Environment()).get_value(0)
+    try:
+        value = stormpy.model_checking(model, prop, environment=stormpy.Environment()).get_value(0)
+    except RuntimeError as err:
+        if "do not match syntactically" in str(err):
+            return None
+        raise
     assert value in (0.0, 1.0) or abs(value - round(value)) < 1e-9
     return round(value) == 1
 
@@ -60,6 +66,7 @@ def _formulas(rng, n):
 @pytest.mark.parametrize("seed", range(30))
 def test_storm_agrees_with_our_automata(seed):
     rng = random.Random(777 + seed)
+    checked = 0
     for f in _formulas(rng, 5):
         nba = translate(render(f), PROPS, deterministic=False)
         try:
@@ -69,6 +76,10 @@ def test_storm_agrees_with_our_automata(seed):
         for _ in range(4):
             prefix, cycle = random_lasso(rng, 8, 3, 3)
             want = _storm_holds(f, prefix, cycle, PROPS)
+            if want is None:
+                break
+            checked += 1
             assert nba.accepts_lasso(prefix, cycle) == want, (render(f), prefix, cycle)
             if dba is not None:
                 assert dba.accepts_lasso(prefix, cycle) == want, (render(f), prefix, cycle)
+    assert checked >= 8
