@@ -4,7 +4,7 @@
 ``read_hoa`` reads automata written by Spot, Owl or shiftsynth.
 """
 
-# read_hoa added with specs.hoa
+from shiftsynth.specs.hoa import read_hoa as read_hoa
 from shiftsynth.specs.ltl import Formula as Formula
 from shiftsynth.specs.ltl import Span as Span
 from shiftsynth.specs.ltl import format_formula as format_formula

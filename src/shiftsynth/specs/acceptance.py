@@ -29,7 +29,7 @@ import numpy as np
 
 from shiftsynth.core.automaton import DeterministicAutomaton
 from shiftsynth.errors import UnsupportedError
-from shiftsynth.specs.minimize import cyclic_edges, live_states, minimize
+from shiftsynth.specs.minimize import cyclic_edges, live_states, minimize, reachable_order
 
 __all__ = ["MAX_TRANSITIONS", "evaluate", "finalize", "simplify", "to_automaton"]
 
@@ -149,6 +149,8 @@ def to_automaton(props, delta: np.ndarray, initial: int, tree: tuple, name: str 
     UnsupportedError
         When the parity conversion would exceed :data:`MAX_TRANSITIONS`.
     """
+    delta, tree = _reachable(np.asarray(delta, dtype=np.int64), initial, tree)
+    initial = 0
     t = simplify(tree)
     op, shape = t[0], delta.shape
     if op in ("t", "f"):
@@ -173,6 +175,22 @@ def to_automaton(props, delta: np.ndarray, initial: int, tree: tuple, name: str 
         prio = np.where(c, 3, np.where(b, 2, 1))  # Rabin pair: Fin(c) & Inf(b)
         return _parity(props, delta, initial, prio, name)
     return _lar(props, delta, initial, t, name)
+
+
+def _reachable(delta: np.ndarray, initial: int, tree: tuple):
+    """Restrict to states reachable from ``initial`` (renumbered, initial 0), masks too."""
+    order = reachable_order(delta, initial)
+    new = np.full(delta.shape[0], -1, dtype=np.int64)
+    new[order] = np.arange(order.size)
+
+    def cut(t):
+        if t[0] in _LEAVES:
+            return (t[0], t[1][order])
+        if t[0] in ("and", "or"):
+            return (t[0], [cut(k) for k in t[1]])
+        return t
+
+    return new[delta[order]], cut(tree)
 
 
 def _degeneralize(delta, initial, infs: list, other: np.ndarray):
@@ -301,6 +319,7 @@ def finalize(props, delta, initial, kind, marks, n_sets, name="") -> Determinist
         delta = np.vstack([np.where(live[delta], delta, n), np.full((1, delta.shape[1]), n)])
         delta[:n][~live] = n
         marks = np.vstack([marks, np.full((1, marks.shape[1]), sink_mark, np.uint32)])
+        marks[delta == n] = sink_mark  # a transition into the sink is seen once: its marks do not matter
         initial = initial if live[initial] else n
         live = np.append(live, False)
     if kind != "safety" and _all_cycles_accept(delta, marks, kind, n_sets, live):

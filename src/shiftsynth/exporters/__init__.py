@@ -1,0 +1,1 @@
+"""Exporters: core types -> files (``generate_<fmt>`` pure, ``write_<fmt>`` atomic)."""
