@@ -383,6 +383,29 @@ def _read_specification(r: Reader, propositions) -> Specification | None:
     r.check_keys("specification", _SPECIFICATION)
     formula = r.string("specification.formula")
     pos = r.positions.get("specification.formula", (None, None))
+    # parse the formula now, so its errors point into the file: file:line:column of the offending token
+    from shiftsynth.errors import SpecError as _SpecError
+    from shiftsynth.specs.ltl import formula_origin, parse_formula
+
+    text = getattr(r, "text", None)
+    if text is None and pos[0] is not None:
+        try:  # the Reader does not carry the text; the file does (checked against the parsed value)
+            text = Path(r.path).read_text(encoding="utf-8")
+        except OSError:
+            text = None
+    lines = text.splitlines() if text is not None else []
+    src = lines[pos[0] - 1] if pos[0] is not None and pos[0] <= len(lines) else None
+    origin = formula_origin(src, pos[1], formula)
+    if origin is None and src is None and pos[1] is not None and "\n" not in formula:
+        # text given in memory (loads_spec): assume the usual layout `formula = "..."`
+        origin = (0, pos[1] + len('formula = "'))
+    line = None if pos[0] is None else pos[0] + (origin[0] if origin else 0)
+    try:
+        parse_formula(formula, [p.name for p in propositions], path=r.path, line=line, column=origin and origin[1])
+    except _SpecError as err:
+        if origin is None:  # position inside the string unknown: report the line only
+            raise type(err)(err.message, path=r.path, line=pos[0], context=err.context) from None
+        raise
     prefer = r.string("specification.prefer", None)
     if prefer is not None:
         names = [p.name for p in propositions if p.over_inputs]

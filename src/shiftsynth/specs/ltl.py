@@ -44,6 +44,7 @@ __all__ = [
     "Until",
     "WeakUntil",
     "format_formula",
+    "formula_origin",
     "formula_props",
     "parse_formula",
 ]
@@ -409,3 +410,44 @@ def children(f: Formula) -> Sequence[Formula]:
     if isinstance(f, Not | Next | Finally | Globally):
         return (f.arg,)
     return (f.left, f.right)
+
+
+def formula_origin(source_line: str | None, key_column: int | None, value: str) -> tuple[int, int] | None:
+    """Locate the first character of a TOML string value on its line.
+
+    Parameters
+    ----------
+    source_line : str or None
+        The TOML line holding ``key = "value"``.
+    key_column : int or None
+        1-based column of the key on that line.
+    value : str
+        The parsed string (to check that the raw text has no escapes).
+
+    Returns
+    -------
+    (line offset, column) or None
+        Offset 0 and the column after the opening quote for one-line strings,
+        offset 1 and column 1 for a multi-line string opened by a lone
+        ``\"\"\"``; None when the text cannot be mapped character by character.
+
+    Examples
+    --------
+    >>> formula_origin('formula  = "G (a && b)"', 1, "G (a && b)")
+    (0, 13)
+    """
+    if source_line is None or key_column is None:
+        return None
+    m = re.compile(r"[^=]*=\s*").match(source_line, key_column - 1)
+    if not m:
+        return None
+    rest = source_line[m.end() :]
+    for quote in ('"""', "'''", '"', "'"):
+        if rest.startswith(quote):
+            body = rest[len(quote) :]
+            if len(quote) == 3 and not body.strip():
+                return (1, 1) if quote == "'''" or "\\" not in value else None
+            if body.startswith(value) and body[len(value) :].startswith(quote) and "\\" not in value:
+                return (0, m.end() + len(quote) + 1)
+            return None
+    return None
