@@ -193,7 +193,9 @@ class _Explorer:
             i = self.ids[s] = len(self.states)
             self.states.append(s)
             if len(self.states) * self.L > MAX_TRANSITIONS:
-                raise UnsupportedError(f"an automaton part would exceed {MAX_TRANSITIONS} transitions")
+                raise UnsupportedError(
+                    f"an automaton part would exceed {MAX_TRANSITIONS} transitions ({len(self.states)} states x {self.L} letters)"
+                )
         return i
 
     def run(self, start, support, step) -> None:
@@ -293,7 +295,9 @@ def build_product(fac: Factory, prog: Progression, tree: tuple):
             ids[key] = len(states)
             states.append(key)
             if len(states) * L > MAX_TRANSITIONS:
-                raise UnsupportedError(f"the automaton would exceed {MAX_TRANSITIONS} transitions")
+                raise UnsupportedError(
+                    f"the automaton would exceed {MAX_TRANSITIONS} transitions ({len(states)} states x {L} letters)"
+                )
         return ids[key]
 
     node(tuple(0 for _ in parts))
