@@ -62,7 +62,7 @@ class _Tokens:
             line += m.group().count("\n")
             pos = m.end()
         self.i = 0
-        self.last_line = line
+        self.last_line = self.items[-1][2] if self.items else 1
 
     def _error(self, msg: str, line: int) -> SpecSyntaxError:
         return SpecSyntaxError(f"HOA syntax error: {msg}", path=self.path, line=line)
