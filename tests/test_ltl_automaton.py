@@ -9,10 +9,7 @@ from shiftsynth.core.automaton import DeterministicAutomaton, NondeterministicBu
 from shiftsynth.errors import ShapeError, SpecNameError, UnsupportedError
 from shiftsynth.specs import translate
 
-TRAFFIC = (
-    "G safe & G !(red1 & X red1 & X X red1 & X X X red1) & G !(red2 & X red2 & X X red2 & X X X red2) "
-    "& G F red1 & G F red2"
-)
+TRAFFIC = "G safe & G !(red1 & X red1 & X X red1 & X X X red1) & G !(red2 & X red2 & X X red2 & X X X red2) & G F red1 & G F red2"
 
 
 def _gfa(**kw):
@@ -31,18 +28,30 @@ def _gfa(**kw):
         ),
         ({"delta": np.array([[0, 1]])}, "DeterministicAutomaton: delta has entries outside 0 .. 0 (every entry must be a state)"),
         ({"initial": 1}, "DeterministicAutomaton: initial is 1; expected a state 0 .. 0"),
-        ({"kind": "rabin"}, "DeterministicAutomaton: kind must be one of 'safety', 'buchi', 'generalized-buchi', 'co-buchi', 'parity'; got 'rabin'"),
+        (
+            {"kind": "rabin"},
+            "DeterministicAutomaton: kind must be one of 'safety', 'buchi', 'generalized-buchi', 'co-buchi', 'parity'; got 'rabin'",
+        ),
         ({"marks": np.array([[0, 2]])}, "DeterministicAutomaton: marks use sets beyond n_sets = 1"),
         ({"marks": np.array([[0, 1, 1]])}, "DeterministicAutomaton: marks has shape (1, 3); expected (1, 2), like delta"),
-        ({"n_sets": 2, "marks": np.array([[0, 3]])}, "DeterministicAutomaton: kind 'buchi' needs 1 acceptance set(s); got n_sets = 2"),
+        (
+            {"n_sets": 2, "marks": np.array([[0, 3]])},
+            "DeterministicAutomaton: kind 'buchi' needs 1 acceptance set(s); got n_sets = 2",
+        ),
         ({"kind": "parity"}, "DeterministicAutomaton: kind 'parity' needs priority"),
         ({"priority": np.array([[0, 0]])}, "DeterministicAutomaton: priority is only for kind 'parity'; got kind 'buchi'"),
         (
             {"kind": "parity", "n_sets": 2, "marks": np.array([[1, 1]]), "priority": np.array([[0, 1]])},
             "DeterministicAutomaton: parity marks must be 1 << priority",
         ),
-        ({"prop_names": ("a", "a"), "delta": np.zeros((1, 4), int), "marks": np.zeros((1, 4), int)}, "DeterministicAutomaton: prop_names must be distinct; 'a' appears twice"),
-        ({"rejecting": np.array([True, False])}, "DeterministicAutomaton: rejecting has shape (2,); expected (1,), one entry per state"),
+        (
+            {"prop_names": ("a", "a"), "delta": np.zeros((1, 4), int), "marks": np.zeros((1, 4), int)},
+            "DeterministicAutomaton: prop_names must be distinct; 'a' appears twice",
+        ),
+        (
+            {"rejecting": np.array([True, False])},
+            "DeterministicAutomaton: rejecting has shape (2,); expected (1,), one entry per state",
+        ),
         (
             {"kind": "safety", "delta": np.array([[0, 1], [0, 1]]), "marks": np.array([[1, 1], [0, 0]])},
             "DeterministicAutomaton: rejecting state 1 moves to non-rejecting state 0 on letter 0; safety sinks must be absorbing",
@@ -90,8 +99,14 @@ def test_parity_formula_is_hoa_max_even():
     "kw,message",
     [
         ({"n_states": 0}, "NondeterministicBuchi: n_states is 0; expected at least 1"),
-        ({"indptr": np.array([0, 1])}, "NondeterministicBuchi: indptr has shape (2,); expected (3,), one row per (state, letter) plus one"),
-        ({"indptr": np.array([0, 2, 1])}, "NondeterministicBuchi: indptr must start at 0, not decrease and end at len(targets) = 1"),
+        (
+            {"indptr": np.array([0, 1])},
+            "NondeterministicBuchi: indptr has shape (2,); expected (3,), one row per (state, letter) plus one",
+        ),
+        (
+            {"indptr": np.array([0, 2, 1])},
+            "NondeterministicBuchi: indptr must start at 0, not decrease and end at len(targets) = 1",
+        ),
         ({"targets": np.array([3])}, "NondeterministicBuchi: targets must be a vector of states 0 .. 0"),
         ({"accepting": np.array([1])}, "NondeterministicBuchi: accepting must be boolean; got dtype int64"),
         ({"initial": np.array([2])}, "NondeterministicBuchi: initial has states outside 0 .. 0"),
@@ -99,7 +114,11 @@ def test_parity_formula_is_hoa_max_even():
 )
 def test_nondeterministic_validation(kw, message):
     args = dict(
-        prop_names=("a",), n_states=1, initial=np.array([0]), indptr=np.array([0, 0, 1]), targets=np.array([0]),
+        prop_names=("a",),
+        n_states=1,
+        initial=np.array([0]),
+        indptr=np.array([0, 0, 1]),
+        targets=np.array([0]),
         accepting=np.array([True]),
     )
     args.update(kw)

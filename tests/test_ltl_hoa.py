@@ -6,9 +6,9 @@ import random
 from pathlib import Path
 
 import pytest
+
 from conftest import has_module
 from ltl_reference import combination, fragment, holds, random_formula, random_lasso, render
-
 from shiftsynth.core.automaton import DeterministicAutomaton, NondeterministicBuchi
 from shiftsynth.errors import ExportError, SpecSyntaxError, UnsupportedError
 from shiftsynth.exporters.hoa import generate_hoa, label, write_hoa
@@ -17,10 +17,7 @@ from shiftsynth.specs.hoa import parse_hoa
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "formats-examples"
 GOLDEN = Path(__file__).resolve().parent / "golden" / "hoa"
-TRAFFIC = (
-    "G safe & G !(red1 & X red1 & X X red1 & X X X red1) & G !(red2 & X red2 & X X red2 & X X X red2) "
-    "& G F red1 & G F red2"
-)
+TRAFFIC = "G safe & G !(red1 & X red1 & X X red1 & X X X red1) & G !(red2 & X red2 & X X red2 & X X X red2) & G F red1 & G F red2"
 hoa_utils = [
     pytest.mark.skipif(not has_module("hoa"), reason="hoa-utils-redux is not installed"),
     # hoa-utils-redux leaves its grammar file open (a ResourceWarning when collected)
@@ -37,6 +34,8 @@ def _hoa_parser():
     parser = HOAParser()
     gc.collect()
     return parser
+
+
 shared = pytest.mark.skipif(not (SHARED / "hoa").is_dir(), reason="shared/formats-examples is not beside the repository")
 
 # file -> (type, kind, the LTL formula it recognises over its APs)
@@ -122,7 +121,7 @@ BAD = [
         'HOA: v1\nAP: 1 "a"\nAlias: @x @y\nAcceptance: 1 Inf(0)\n--BODY--\n--END--\n',
         "x.hoa:3: HOA syntax error: alias @y is used before it is defined",
     ),
-    ('HOA: v1\nStates: 1 %\n', "x.hoa:2: HOA syntax error: unexpected character '%'"),
+    ("HOA: v1\nStates: 1 %\n", "x.hoa:2: HOA syntax error: unexpected character '%'"),
 ]
 
 
@@ -135,7 +134,9 @@ def test_malformed_hoa_messages(text, message):
 
 def test_unsupported_hoa():
     alt = 'HOA: v1\nStates: 2\nStart: 0&1\nAP: 1 "a"\nAcceptance: 1 Inf(0)\n--BODY--\n--END--\n'
-    with pytest.raises(UnsupportedError, match=r"^x\.hoa:3: conjunctive start states \(alternating automata\) are not supported$"):
+    with pytest.raises(
+        UnsupportedError, match=r"^x\.hoa:3: conjunctive start states \(alternating automata\) are not supported$"
+    ):
         parse_hoa(alt, path="x.hoa")
     nondet_fin = 'HOA: v1\nStates: 1\nStart: 0\nAP: 1 "a"\nAcceptance: 1 Fin(0)\n--BODY--\nState: 0\n[t] 0\n[0] 0 {0}\n--END--\n'
     with pytest.raises(UnsupportedError) as info:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import random
 
 import pytest
-from ltl_reference import random_formula, render
 
+from ltl_reference import random_formula, render
 from shiftsynth.errors import SpecNameError, SpecSyntaxError, UnsupportedError
 from shiftsynth.specs import format_formula, formula_props, parse_formula
 from shiftsynth.specs.loader import loads_spec

@@ -10,8 +10,8 @@ from __future__ import annotations
 import random
 
 import pytest
-from ltl_reference import combination, fragment, holds, random_formula, random_lasso, render
 
+from ltl_reference import combination, fragment, holds, random_formula, random_lasso, render
 from shiftsynth.core.automaton import DeterministicAutomaton, NondeterministicBuchi
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.specs import parse_formula, translate
@@ -65,9 +65,7 @@ def test_deterministic_fragment_templates(seed):
         f = fragment(rng, props, rng.randint(1, 7))
         aut = translate(render(f), props)  # must not be refused
         _check(aut, f, props, rng)
-        assert not aut.rejecting[aut.initial] or not any(
-            aut.accepts_lasso(*random_lasso(rng, aut.n_letters)) for _ in range(5)
-        )
+        assert not aut.rejecting[aut.initial] or not any(aut.accepts_lasso(*random_lasso(rng, aut.n_letters)) for _ in range(5))
 
 
 def test_refusal_rate_is_reported():

@@ -5,9 +5,9 @@ from __future__ import annotations
 import random
 
 import pytest
+
 from conftest import has_module
 from ltl_reference import combination, fragment, random_formula, random_lasso, render, render_storm
-
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.specs import translate
 
@@ -83,3 +83,28 @@ def test_storm_agrees_with_our_automata(seed):
             if dba is not None:
                 assert dba.accepts_lasso(prefix, cycle) == want, (render(f), prefix, cycle)
     assert checked >= 8
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_storm_reads_our_portable_hoa(tmp_path, seed):
+    """Storm's HOA path formulas on our portable output agree with the independent evaluator."""
+    import stormpy
+
+    from ltl_reference import holds
+    from shiftsynth.exporters.hoa import write_hoa
+
+    rng = random.Random(4242 + seed)
+    for k, f in enumerate(_formulas(rng, 4)):
+        props = PROPS
+        try:
+            aut = translate(render(f), props)
+        except UnsupportedError:
+            continue
+        path = tmp_path / f"f{k}.hoa"
+        write_hoa(aut, path)
+        ap_map = ", ".join(f'"{p}" -> "{p}"' for p in props)
+        prop = stormpy.parse_properties(f'P=? [ HOA: {{ "{path}", {ap_map} }} ]')[0]
+        for _ in range(3):
+            prefix, cycle = random_lasso(rng, 8, 3, 3)
+            value = stormpy.model_checking(_lasso_dtmc(prefix, cycle, props), prop, environment=stormpy.Environment())
+            assert round(value.get_value(0)) == holds(f, prefix + cycle, len(prefix), props), (render(f), prefix, cycle)

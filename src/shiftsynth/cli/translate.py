@@ -32,9 +32,7 @@ def register(sub, parent) -> None:
     p.add_argument("--props", default=None, help="comma-separated propositions, bit 0 first (default: as they appear)")
     p.add_argument("--hoa", action="store_true", help="print the automaton in HOA v1")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument(
-        "--nondeterministic", action="store_true", help="build a nondeterministic Büchi automaton (any LTL formula)"
-    )
+    p.add_argument("--nondeterministic", action="store_true", help="build a nondeterministic Büchi automaton (any LTL formula)")
     p.add_argument("--profile", choices=("portable", "native"), default="portable", help="HOA profile (default: portable)")
     p.add_argument("-o", "--out", default=None, help="write the HOA text to this file")
     p.set_defaults(func=run)
@@ -89,7 +87,9 @@ def _summary(aut) -> None:
     det = "deterministic" if d["deterministic"] else "nondeterministic"
     print(f"formula:      {d['name']}")
     print(f"propositions: {', '.join(d['propositions']) or '(none)'} ({d['n_letters']} letters)")
-    print(f"automaton:    {det} {d['kind']}, {d['n_states']} states, {d['n_transitions']} transitions")
+    states = f"{d['n_states']} state" + ("s" if d["n_states"] != 1 else "")
+    print(f"automaton:    {det} {d['kind']}, {states}, {d['n_transitions']} transitions")
     print(f"acceptance:   {d['acceptance']} ({d['acc_name']})")
     if d.get("rejecting_states"):
-        print(f"rejecting:    states {', '.join(map(str, d['rejecting_states']))}")
+        rej = d["rejecting_states"]
+        print(f"rejecting:    state{'s' if len(rej) > 1 else ''} {', '.join(map(str, rej))}")

@@ -247,9 +247,7 @@ def _lar(props, delta, initial, tree, name) -> DeterministicAutomaton:
         index[id(m)] = j
     k = len(masks)
     if k > 5:
-        raise UnsupportedError(
-            f"the acceptance condition combines {k} distinct sets; shiftsynth converts at most 5 to parity"
-        )
+        raise UnsupportedError(f"the acceptance condition combines {k} distinct sets; shiftsynth converts at most 5 to parity")
     bits = sum((m.astype(np.int64) << j for j, m in enumerate(masks)), np.zeros(delta.shape, np.int64))
     L = delta.shape[1]
     start = (int(initial), tuple(range(k)))

@@ -276,7 +276,9 @@ def _edges(tk: _Tokens, h: dict, states: dict, n: int, L: int):
             )
         for i, (lab, t, marks, eline) in enumerate(edges):
             if not 0 <= t < n or not 0 <= q < n:
-                raise SpecSyntaxError(f"HOA syntax error: state {max(q, t)} is out of range (States: {n})", path=tk.path, line=eline)
+                raise SpecSyntaxError(
+                    f"HOA syntax error: state {max(q, t)} is out of range (States: {n})", path=tk.path, line=eline
+                )
             if implicit:
                 sel = np.array([i])
             else:
@@ -317,9 +319,7 @@ def parse_hoa(text: str, *, path: str = "<string>") -> DeterministicAutomaton | 
     tk = _Tokens(text, path)
     h = _headers(tk)
     if "acceptance" not in h:
-        raise SpecSyntaxError(
-            "HOA syntax error: the mandatory header 'Acceptance:' is missing", path=path, line=h["body_line"]
-        )
+        raise SpecSyntaxError("HOA syntax error: the mandatory header 'Acceptance:' is missing", path=path, line=h["body_line"])
     if len(h["ap"]) > MAX_PROPS:
         raise UnsupportedError(f"{path}: {len(h['ap'])} atomic propositions; shiftsynth supports at most {MAX_PROPS}")
     states = _body(tk, h)

@@ -18,13 +18,13 @@ Globally(arg=Implies(left=Prop(name='req'), right=Finally(arg=Prop(name='grant')
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cache
 
 from lark import Lark, Tree, UnexpectedInput
 
-from shiftsynth.errors import SpecNameError, SpecSyntaxError, UnsupportedError
+from shiftsynth.errors import UnsupportedError
 
 __all__ = [
     "And",
@@ -291,9 +291,9 @@ def parse_formula(
     >>> parse_formula("G (a && b)", ("a", "b"))
     Traceback (most recent call last):
     ...
-    shiftsynth.errors.SpecSyntaxError: 1:6: syntax error: unexpected '&'
+    shiftsynth.errors.SpecSyntaxError: 1:7: syntax error: unexpected '&'
         G (a && b)
-             ^
+              ^
     expected a proposition, 'true', '!', 'G', 'F', 'X' or '('
     hint: '&&' is not an operator; write '&'
     """
@@ -401,15 +401,6 @@ def _fmt(f: Formula, outer: int) -> str:
     right = _fmt(f.right, level + 1 if left_assoc else level)
     text = f"{left} {_SYMBOL[type(f)]} {right}"
     return f"({text})" if level < outer else text
-
-
-def children(f: Formula) -> Sequence[Formula]:
-    """Return the direct subformulas of ``f``."""
-    if isinstance(f, Prop | Const):
-        return ()
-    if isinstance(f, Not | Next | Finally | Globally):
-        return (f.arg,)
-    return (f.left, f.right)
 
 
 def formula_origin(source_line: str | None, key_column: int | None, value: str) -> tuple[int, int] | None:

@@ -122,7 +122,12 @@ def _hint(text: str, pos: int, err: UnexpectedInput, expected: set[str]) -> str 
     for pattern, hint in _TEXT_HINTS:
         if re.compile(pattern).match(text, pos):
             return hint
-    if isinstance(err, UnexpectedToken) and tok is not None and tok.type == "RPAR" and text[: pos + 1].count(")") > text[:pos].count("("):
+    if (
+        isinstance(err, UnexpectedToken)
+        and tok is not None
+        and tok.type == "RPAR"
+        and text[: pos + 1].count(")") > text[:pos].count("(")
+    ):
         return "this ')' has no matching '('"
     if isinstance(err, UnexpectedToken) and tok is not None and tok.type == "$END":
         if not text.strip():
@@ -170,9 +175,7 @@ def syntax_error(err: UnexpectedInput, where, parser: Lark) -> SpecSyntaxError:
     if hint:
         context.append(f"hint: {hint}")
     line, col = where.file(fline, fcol)
-    return SpecSyntaxError(
-        f"syntax error: unexpected {what}", path=where.path, line=line, column=col, context="\n".join(context)
-    )
+    return SpecSyntaxError(f"syntax error: unexpected {what}", path=where.path, line=line, column=col, context="\n".join(context))
 
 
 def unknown_prop(prop, props: tuple[str, ...], where) -> SpecNameError:

@@ -23,7 +23,7 @@ Examples
 >>> fac = Factory()
 >>> n = fac.from_ast(parse_formula("!(a U b) -> G !b", None), {"a": 0, "b": 1})
 >>> fac.text(n, ("a", "b"))
-'G !b | (!a R !b)'
+'G !b | a U b'
 """
 
 from __future__ import annotations

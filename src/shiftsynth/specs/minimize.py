@@ -108,7 +108,7 @@ def _priority(marks: np.ndarray) -> np.ndarray:
 
 def reachable_order(delta: np.ndarray, initial: int) -> np.ndarray:
     """States reachable from ``initial`` in breadth-first order (letters ascending)."""
-    n, L = delta.shape
+    n, _L = delta.shape
     index = np.full(n, -1, dtype=np.int64)
     index[initial] = 0
     order = [initial]

@@ -57,15 +57,15 @@ def _expand(fac: Factory, state: frozenset) -> list[_Cover]:
         elif op == "and":
             stack.append((todo + a, pos, neg, nxt, post, done))
         elif op == "or":
-            stack.extend((todo + (c,), pos, neg, nxt, post, done) for c in a)
+            stack.extend(((*todo, c), pos, neg, nxt, post, done) for c in a)
         elif op == "X":
             stack.append((todo, pos, neg, nxt | {a[0]}, post, done))
         elif op == "U":
-            stack.append((todo + (a[1],), pos, neg, nxt, post, done))
-            stack.append((todo + (a[0],), pos, neg, nxt | {n}, post | {n}, done))
+            stack.append(((*todo, a[1]), pos, neg, nxt, post, done))
+            stack.append(((*todo, a[0]), pos, neg, nxt | {n}, post | {n}, done))
         elif op == "R":
-            stack.append((todo + (a[0], a[1]), pos, neg, nxt, post, done))
-            stack.append((todo + (a[1],), pos, neg, nxt | {n}, post, done))
+            stack.append(((*todo, a[0], a[1]), pos, neg, nxt, post, done))
+            stack.append(((*todo, a[1]), pos, neg, nxt | {n}, post, done))
     return _weakest(out)
 
 
@@ -128,7 +128,10 @@ def _useful(n: int, src, dst, acc, initial: int) -> np.ndarray:
     _, comp = connected_components(g, directed=True, connection="strong")
     good_comp = np.unique(comp[src[acc & (comp[src] == comp[dst])]])
     good = np.isin(comp, good_comp)
-    rev = coo_array((np.ones(src.size + good.sum()), (np.r_[dst, np.full(good.sum(), n)], np.r_[src, np.flatnonzero(good)])), shape=(n + 1, n + 1))
+    rev = coo_array(
+        (np.ones(src.size + good.sum()), (np.r_[dst, np.full(good.sum(), n)], np.r_[src, np.flatnonzero(good)])),
+        shape=(n + 1, n + 1),
+    )
     back = np.zeros(n + 1, dtype=bool)
     back[breadth_first_order(rev.tocsr(), n, directed=True, return_predecessors=False)] = True
     return reach & back[:n]
