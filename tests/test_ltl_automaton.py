@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from shiftsynth.core.automaton import DeterministicAutomaton, NondeterministicBuchi, parity_formula
-from shiftsynth.errors import ShapeError, SpecNameError, UnsupportedError
+from shiftsynth.errors import ShapeError, SpecError, SpecNameError, UnsupportedError
 from shiftsynth.specs import translate
 
 TRAFFIC = "G safe & G !(red1 & X red1 & X X red1 & X X X red1) & G !(red2 & X red2 & X X red2 & X X X red2) & G F red1 & G F red2"
@@ -179,7 +179,8 @@ def test_false_rejects_everything_from_the_start():
     [
         ("G (a -> X F G b) | F (G a & F b)", None),
         ("F (a & G F b & X G a) U b", None),
-        ("(G a) U b", "'G a U b'"),
+        ("(G a) U b", None),
+        ("(G a & F b) U b", "'(F b & G a) U b'"),
         ("G (F a | G b)", "'G (F a | G b)'"),
         ("F (G a & F b)", "'F (F b & G a)'"),
     ],
@@ -200,14 +201,22 @@ def test_refusals_name_the_construct(formula, construct):
 
 def test_refusal_message_exact():
     with pytest.raises(UnsupportedError) as info:
-        translate("(G a) U b", ("a", "b"))
+        translate("G (F a | G b)", ("a", "b"))
     assert str(info.value) == (
-        "'G a U b' (in negation normal form) needs determinisation of a nondeterministic Büchi automaton; "
+        "'G (F a | G b)' (in negation normal form) needs determinisation of a nondeterministic Büchi automaton; "
         "shiftsynth's deterministic fragment is Boolean combinations of safety formulas (X, G, W, R over "
         "propositions), guarantee formulas (F, U, M, X), G of guarantee formulas (G F b, G (a -> F b)) and F of "
         "safety formulas (F G b) (docs/ltl.md); use a nondeterministic automaton (deterministic=False, "
         "--nondeterministic) when the controller alone resolves choices"
     )
+
+
+def test_rewrites_that_widen_the_fragment():
+    assert translate("(G a) U b", ("a", "b")).kind == "buchi"  # b | (G a & X F b)
+    assert translate("(F a) R b", ("a", "b")).kind == "buchi"  # (F a & b) | G b
+    assert translate("a U F b", ("a", "b")).n_states == 2  # F b
+    with pytest.raises(SpecError, match=r"^proposition 'a' is listed twice in props$"):
+        translate("G a", ("a", "a"))
 
 
 def test_limits():

@@ -58,8 +58,8 @@ def test_nondeterministic(capsys):
         (["G c", "--props", "a,b"], "shiftsynth: <formula>:1:3: unknown proposition 'c'; declared propositions are: a, b"),
         (["G a", "--props", "a,a"], "shiftsynth: --props lists 'a' twice"),
         (
-            ["(G a) U b"],
-            "shiftsynth: 'G a U b' (in negation normal form) needs determinisation of a nondeterministic Büchi automaton; ",
+            ["G (F a | G b)"],
+            "shiftsynth: 'G (F a | G b)' (in negation normal form) needs determinisation of a nondeterministic Büchi automaton; ",
         ),
         (["missing.toml"], "shiftsynth: missing.toml: cannot read spec file: No such file or directory"),
     ],

@@ -20,8 +20,9 @@ Emerson-Lei condition (:mod:`shiftsynth.specs.acceptance`):
 
 ``G`` distributes over the clauses of its argument's conjunctive normal
 form and ``F`` over the terms of the disjunctive one; prefix-independent
-subformulas (``G F``, ``F G``) are pulled out of ``G``/``F``/``U``/``R``; ``X``
-is pushed inwards. Anything else is refused with :class:`UnsupportedError`.
+subformulas (``G F``, ``F G``) are pulled out of ``G``/``F``/``U``/``R``;
+``G c U b = b | (G c & X F b)`` and ``F c R b = (F c & b) | G b``; ``X`` is
+pushed inwards. Anything else is refused with :class:`UnsupportedError`.
 The parts are run as a synchronous product; states decided by the parts'
 sinks collapse to one accepting or rejecting sink.
 
@@ -91,6 +92,10 @@ def decompose(fac: Factory, n: int, props) -> tuple:
     if fac.is_pi(a[0]):  # a pi: a U b = (a & F b) | b, a R b = (a & b) | G b
         if op == "U":
             return decompose(fac, fac.or_((fac.and_((a[0], fac.F(a[1]))), a[1])), props)
+        return decompose(fac, fac.or_((fac.and_((a[0], a[1])), fac.G(a[1]))), props)
+    if op == "U" and fac._is("R", a[0], first=fac.FF):  # G c U b = b | (G c & X F b): G c holds from then on
+        return decompose(fac, fac.or_((a[1], fac.and_((a[0], fac.X(fac.F(a[1])))))), props)
+    if op == "R" and fac._is("U", a[0], first=fac.TT):  # F c R b = (F c & b) | G b: F c fails from then on
         return decompose(fac, fac.or_((fac.and_((a[0], a[1])), fac.G(a[1]))), props)
     raise _refuse(fac, n, props)
 

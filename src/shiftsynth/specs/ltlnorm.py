@@ -5,7 +5,7 @@ id. Nodes: ``tt``, ``ff``, literals ``(p, positive)``, n-ary ``and``/``or``,
 ``X a``, ``a U b`` and ``a R b`` (``F a = tt U a``, ``G a = ff R a``,
 ``a W b = b R (a | b)``, ``a M b = b U (a & b)``). Constructors simplify
 locally (flattening, constants, complementary literals, ``F F``, ``G G``,
-``F G F = G F``, ``G F G = F G``, and ``X b = F b = G b = b`` for
+``F G F = G F``, ``G F G = F G``, ``a U F b = F b``, ``a R G b = G b``, and ``X b = F b = G b = b`` for
 prefix-independent ``b``, also ``a U b = a R b = b``), so equal ids mean equal formulas up to these rules.
 
 Predicates (memoised) classify nodes syntactically: *safety* (literals, and,
@@ -96,6 +96,8 @@ class Factory:
         """``a U b``."""
         if b in (self.TT, self.FF) or a == self.FF or a == b or self.is_pi(b):
             return b
+        if self._is("U", b, first=self.TT):  # a U F c = F c
+            return b
         if a == self.TT:
             if self._is("U", b, first=self.TT):  # F F c = F c
                 return b
@@ -106,6 +108,8 @@ class Factory:
     def R(self, a: int, b: int) -> int:
         """``a R b``."""
         if b in (self.TT, self.FF) or a == self.TT or a == b or self.is_pi(b):
+            return b
+        if self._is("R", b, first=self.FF):  # a R G c = G c
             return b
         if a == self.FF:
             if self._is("R", b, first=self.FF):  # G G c = G c

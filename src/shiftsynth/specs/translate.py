@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from shiftsynth.core.automaton import MAX_PROPS, DeterministicAutomaton, NondeterministicBuchi
-from shiftsynth.errors import SpecNameError, UnsupportedError
+from shiftsynth.errors import SpecError, SpecNameError, UnsupportedError
 from shiftsynth.specs.acceptance import to_automaton
 from shiftsynth.specs.det import build_product, decompose
 from shiftsynth.specs.ltl import Formula, format_formula, formula_props, parse_formula
@@ -53,6 +53,8 @@ def translate(
     ------
     SpecNameError
         When the formula uses a proposition not in ``props``.
+    SpecError
+        When ``props`` lists a name twice.
     UnsupportedError
         With ``deterministic=True`` for a formula outside the deterministic
         fragment (naming the subformula), for more than 16 propositions, or
@@ -66,6 +68,9 @@ def translate(
     'parity'
     """
     props = tuple(props)
+    if len(set(props)) != len(props):
+        dup = next(p for p in props if props.count(p) > 1)
+        raise SpecError(f"proposition {dup!r} is listed twice in props")
     if isinstance(formula, str):
         formula = parse_formula(formula, props)
     if len(props) > MAX_PROPS:
