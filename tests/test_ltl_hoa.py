@@ -64,15 +64,16 @@ def _agree(a1, a2, n_letters, rng, n=60):
         assert a1.accepts_lasso(prefix, cycle) == a2.accepts_lasso(prefix, cycle), (prefix, cycle)
 
 
+SHARED_FILES = [
+    (sub, stem) for sub in ("", "prism_p") for stem in sorted(EXAMPLES) if (SHARED / "hoa" / sub / f"{stem}.hoa").exists()
+]
+
+
 @shared
-@pytest.mark.parametrize("sub", ["", "prism_p"])
-@pytest.mark.parametrize("stem", sorted(EXAMPLES))
+@pytest.mark.parametrize("sub,stem", SHARED_FILES, ids=[f"{sub or 'hoa'}/{stem}" for sub, stem in SHARED_FILES])
 def test_shared_examples_parse_to_the_right_language(stem, sub):
     cls, kind, ltl = EXAMPLES[stem]
-    path = SHARED / "hoa" / sub / f"{stem}.hoa"
-    if not path.exists():
-        pytest.skip(f"no {sub}/{stem}.hoa")
-    aut = read_hoa(path)
+    aut = read_hoa(SHARED / "hoa" / sub / f"{stem}.hoa")
     assert isinstance(aut, cls) and getattr(aut, "kind", None) == kind
     props = aut.prop_names
     ref = translate(ltl.replace("a", props[0]).replace("b", props[-1]) if sub else ltl, props, deterministic=False)
