@@ -1,0 +1,300 @@
+"""Validation of a simulated closed loop against a certified precision eps.
+
+The guarantee of a q = 2 abstraction is a bound on the moment distance
+``d(xi_k, A) = inf_{a in A} (E||xi_k - a||_inf^2)^(1/2)`` at the sampling
+instants. From a :class:`~shiftsynth.refine.simulate.Simulation` this module
+derives, per set and instant,
+
+* an **upper** confidence bound: for each candidate ``a_c`` in A (see
+  :class:`~shiftsynth.refine.simulate.SetStats`), ``Y_c = ||xi_k - a_c||^2`` has
+  ``E Y_c <= mean(Y_c) + z s(Y_c) / sqrt(R)`` with probability about
+  ``Phi(z)`` (CLT, one-sided); ``d <= min_c sqrt(that)``. The candidates come
+  from an independent pilot sample, so each ``Y_c`` is an i.i.d. sample; the
+  minimum over ``c`` candidates costs a union bound (``c (1 - Phi(z))`` per instant);
+* a **lower** confidence bound: ``d^2 >= E[dist(xi_k, A)^2]`` (every ``a`` in A is
+  at least ``dist`` away), estimated the same way from below;
+* the verdict: ``holds`` when the upper bound is at most eps at every instant,
+  ``violated`` when the lower bound exceeds eps at some instant, ``inconclusive``
+  otherwise. The bounds are pointwise in time; for a statement simultaneous over
+  all ``K + 1`` instants choose ``z`` with ``(K + 1) c (1 - Phi(z))`` small.
+
+For linear systems the exact moments give ``sqrt(tr Cov + dist_2(m, A)^2)``,
+an exact (not statistical) upper bound of ``d``, reported beside the estimates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from shiftsynth.core._arrays import freeze_fields
+from shiftsynth.errors import ShapeError, UnsupportedError
+
+__all__ = ["SetValidation", "Validation", "validate"]
+
+VERDICTS = ("holds", "violated", "inconclusive")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SetValidation:
+    """Validation of one set; arrays over the sampling instants ``k = 0..K``.
+
+    Parameters
+    ----------
+    name : str
+    estimate : ndarray of float, shape (K + 1,)
+        Empirical moment-distance bound ``min_c sqrt(mean Y_c)``.
+    upper : ndarray of float, shape (K + 1,)
+        Its upper confidence bound ``min_c sqrt(mean Y_c + z s_c / sqrt(R))``.
+    lower : ndarray of float, shape (K + 1,)
+        Lower confidence bound of the moment distance from ``E dist^2``.
+    dist_mean, dist_rms, outside : ndarray of float, shape (K + 1,)
+        Mean distance, RMS distance and fraction of runs outside the set.
+    exact : ndarray of float, shape (K + 1,), or None
+        ``sqrt(tr Cov + dist_2(m, A)^2)`` from the exact moments, when given.
+    between_outside, between_mean_max, between_max : ndarray of float, shape (K,), or None
+        Between-sample statistics of the simulation (see ``SetStats``).
+    ever_outside_sampled : float
+    ever_outside : float or None
+    noise_free_max_sampled, noise_free_max_between : float or None
+        Largest distance of the noise-free trajectory to the set at the sampling
+        instants and at the substeps, when a noise-free trajectory is given.
+    verdict : {"holds", "violated", "inconclusive"}
+    """
+
+    name: str
+    estimate: np.ndarray
+    upper: np.ndarray
+    lower: np.ndarray
+    dist_mean: np.ndarray
+    dist_rms: np.ndarray
+    outside: np.ndarray
+    exact: np.ndarray | None
+    between_outside: np.ndarray | None
+    between_mean_max: np.ndarray | None
+    between_max: np.ndarray | None
+    ever_outside_sampled: float
+    ever_outside: float | None
+    noise_free_max_sampled: float | None
+    noise_free_max_between: float | None
+    verdict: str
+
+    def __post_init__(self) -> None:
+        freeze_fields(
+            self,
+            (
+                "estimate",
+                "upper",
+                "lower",
+                "dist_mean",
+                "dist_rms",
+                "outside",
+                "exact",
+                "between_outside",
+                "between_mean_max",
+                "between_max",
+            ),
+            float,
+        )
+
+    @property
+    def worst(self) -> int:
+        """Sampling instant with the largest upper bound."""
+        return int(np.argmax(self.upper))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Validation:
+    """Result of :func:`validate`.
+
+    Parameters
+    ----------
+    eps : float
+    z : float
+    runs : int
+    times : ndarray of float, shape (K + 1,)
+    sets : tuple of SetValidation
+    """
+
+    eps: float
+    z: float
+    runs: int
+    times: np.ndarray
+    sets: tuple[SetValidation, ...]
+
+    def __post_init__(self) -> None:
+        freeze_fields(self, ("times",), float)
+
+    @property
+    def verdict(self) -> str:
+        """``violated`` if any set is violated, ``holds`` if all hold, else ``inconclusive``."""
+        verdicts = {s.verdict for s in self.sets}
+        if "violated" in verdicts:
+            return "violated"
+        return "holds" if verdicts <= {"holds"} else "inconclusive"
+
+    @property
+    def holds(self) -> bool:
+        """True when every set's upper bound stays at most eps."""
+        return self.verdict == "holds"
+
+    def lines(self) -> tuple[str, ...]:
+        """One verdict line per set (plain text, for reports)."""
+        out = []
+        for s in self.sets:
+            k = s.worst
+            text = (
+                f"{s.name}: {s.verdict}: empirical moment distance <= {s.upper[k]:.4g} (z = {self.z:g}, "
+                f"{self.runs:,} runs; estimate {s.estimate[k]:.4g}, lower {s.lower[k]:.4g}) at t = {self.times[k]:.4g} "
+                f"against eps = {self.eps:g}; max mean distance {s.dist_mean.max():.4g}, max RMS {s.dist_rms.max():.4g}"
+            )
+            if s.exact is not None:
+                text += f"; exact-moment bound max {s.exact.max():.4g}"
+            out.append(text)
+        return tuple(out)
+
+    def to_json(self) -> dict:
+        """A JSON-ready dict (lists of floats, NaN and inf as ``None``)."""
+        return {
+            "eps": self.eps,
+            "z": self.z,
+            "runs": self.runs,
+            "verdict": self.verdict,
+            "times": _list(self.times),
+            "sets": {s.name: _set_json(s) for s in self.sets},
+        }
+
+
+def _list(a):
+    if a is None:
+        return None
+    return [float(x) if math.isfinite(x) else None for x in np.asarray(a, float).ravel()]
+
+
+def _num(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _set_json(s: SetValidation) -> dict:
+    k = s.worst
+    return {
+        "verdict": s.verdict,
+        "worst_step": k,
+        "max_upper": _num(float(s.upper[k])),
+        "max_estimate": _num(float(s.estimate.max())),
+        "max_lower": _num(float(s.lower.max())),
+        "max_dist_mean": _num(float(s.dist_mean.max())),
+        "max_dist_rms": _num(float(s.dist_rms.max())),
+        "max_outside": _num(float(s.outside.max())),
+        "max_exact": None if s.exact is None else _num(float(s.exact.max())),
+        "ever_outside_sampled": s.ever_outside_sampled,
+        "ever_outside": s.ever_outside,
+        "max_between_outside": None if s.between_outside is None else _num(float(s.between_outside.max())),
+        "max_between_excursion": None if s.between_max is None else _num(float(s.between_max.max())),
+        "max_between_mean_excursion": None if s.between_mean_max is None else _num(float(s.between_mean_max.max())),
+        "noise_free_max_sampled": s.noise_free_max_sampled,
+        "noise_free_max_between": s.noise_free_max_between,
+        "estimate": _list(s.estimate),
+        "upper": _list(s.upper),
+        "lower": _list(s.lower),
+        "dist_mean": _list(s.dist_mean),
+        "dist_rms": _list(s.dist_rms),
+        "outside": _list(s.outside),
+        "exact": _list(s.exact),
+        "between_outside": _list(s.between_outside),
+        "between_mean_max": _list(s.between_mean_max),
+        "between_max": _list(s.between_max),
+    }
+
+
+def _confidence(st, runs: int, z: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(estimate, upper, lower) of the moment distance at every instant."""
+    root = math.sqrt(runs)
+    obj = np.where(np.isnan(st.objective_mean), np.inf, st.objective_mean)
+    sd = np.where(np.isnan(st.objective_std), 0.0, st.objective_std)
+    estimate = np.sqrt(obj.min(axis=1))
+    upper = np.sqrt((obj + z * sd / root).min(axis=1))
+    lower = np.sqrt(np.maximum(st.dist_rms**2 - z * st.dist_sq_std / root, 0.0))
+    return estimate, upper, lower
+
+
+def _verdict(upper: np.ndarray, lower: np.ndarray, eps: float) -> str:
+    if np.all(upper <= eps):
+        return "holds"
+    if np.any(lower > eps):
+        return "violated"
+    return "inconclusive"
+
+
+def _noise_free_max(noise_free, region, S: int) -> tuple[float | None, float | None]:
+    if noise_free is None:
+        return None, None
+    d = region.dist_lower(np.asarray(noise_free.sub_states))
+    return float(d[::S].max()), float(d.max())
+
+
+def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: float = 3.0) -> Validation:
+    """Compare a simulation with the precision eps at every sampling instant.
+
+    Parameters
+    ----------
+    sim : Simulation
+        Must carry statistics for every set in ``sets``.
+    eps : float
+        Certified precision (> 0).
+    sets : mapping of str to OutputSet
+        The sets to validate (for example the safe set).
+    exact : ExactMoments, optional
+        Exact moments along the same sequence (linear systems).
+    noise_free : NoiseFree, optional
+        Noise-free trajectory along the same sequence (same substeps), for its excursions.
+    z : float
+        Width of the one-sided confidence margin in standard errors (> 0).
+
+    Returns
+    -------
+    Validation
+
+    Raises
+    ------
+    UnsupportedError
+        If ``eps`` or ``z`` is not positive, or ``sim`` has no statistics for a set.
+    ShapeError
+        If ``exact`` has a different number of instants than ``sim``.
+    """
+    if not eps > 0 or not z > 0:
+        raise UnsupportedError(f"eps and z must be > 0; got eps = {eps!r}, z = {z!r}")
+    K1 = sim.times.shape[0]
+    if exact is not None and exact.mean.shape[0] != K1:
+        raise ShapeError(f"exact moments have {exact.mean.shape[0]} instants; expected {K1}, as the simulation")
+    out = []
+    for name, region in sets.items():
+        if name not in sim.set_names:
+            raise UnsupportedError(f"the simulation has no statistics for set {name!r}; pass it to simulate(sets=...)")
+        st = sim.stats(name)
+        estimate, upper, lower = _confidence(st, sim.runs, z)
+        nf_s, nf_b = _noise_free_max(noise_free, region, sim.substeps)
+        out.append(
+            SetValidation(
+                name,
+                estimate=estimate,
+                upper=upper,
+                lower=lower,
+                dist_mean=st.dist_mean,
+                dist_rms=st.dist_rms,
+                outside=st.outside,
+                exact=None if exact is None else exact.distance_bound(region),
+                between_outside=st.between_outside,
+                between_mean_max=st.between_mean_max,
+                between_max=st.between_max,
+                ever_outside_sampled=st.ever_outside_sampled,
+                ever_outside=st.ever_outside,
+                noise_free_max_sampled=nf_s,
+                noise_free_max_between=nf_b,
+                verdict=_verdict(upper, lower, eps),
+            )
+        )
+    return Validation(float(eps), float(z), sim.runs, sim.times, tuple(out))
