@@ -448,6 +448,8 @@ def test_validation_violated_on_the_paper_noise(paper_sim):
         ({"x0": np.zeros(4)}, ShapeError, r"x0 has shape \(4,\); expected \(5,\) or \(10, 5\)"),
         ({"runs": 0}, UnsupportedError, r"runs must be an integer >= 1; got 0"),
         ({"substeps": 2.5}, UnsupportedError, r"substeps must be an integer >= 1; got 2.5"),
+        ({"seed": None}, UnsupportedError, r"seed must be an integer >= 0; got None"),
+        ({"keep": -1}, UnsupportedError, r"keep must be an integer >= 0; got -1"),
         ({"tau": 0.0}, UnsupportedError, r"tau must be > 0; got 0.0"),
         ({"method": "heun"}, UnsupportedError, r"method must be one of 'auto', 'exponential', 'rk4', 'euler'; got 'heun'"),
         ({"sets": {"s": BoxSet(np.zeros(2), np.ones(2))}}, ShapeError, r"set 's' has dimension 2; expected 5"),

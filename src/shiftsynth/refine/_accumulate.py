@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from shiftsynth.core.sets import BoxSet
 from shiftsynth.refine._project import objective
 from shiftsynth.refine._stats import Moments
 
@@ -40,6 +41,12 @@ class SetAccumulator:
         self.ever_sampled = 0
         self.ever = 0
         self._run_max = self._run_out = self._ever_sampled = self._ever = None
+        # a closed box holds exactly the points at distance 0: skip the second pass over the runs
+        self._closed_box = isinstance(region, BoxSet) and region.closed
+
+    def _dist_out(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = self.region.dist_lower(X)
+        return d, (d > 0.0 if self._closed_box else ~self.region.contains(X))
 
     def start_chunk(self, R: int) -> None:
         """Reset the per-run flags for a chunk of ``R`` runs."""
@@ -53,8 +60,7 @@ class SetAccumulator:
 
     def sample(self, k: int, X: np.ndarray) -> None:
         """Record sampling instant ``k`` for the runs ``X`` (R, n)."""
-        d = self.region.dist_lower(X)
-        out = ~self.region.contains(X)
+        d, out = self._dist_out(X)
         self._ever_sampled |= out
         self._ever |= out
         V = np.empty((X.shape[0], self.moments.mean.shape[1]))
@@ -71,8 +77,9 @@ class SetAccumulator:
 
     def between(self, X: np.ndarray) -> None:
         """Record an interior substep for the runs ``X`` (R, n)."""
-        np.maximum(self._run_max, self.region.dist_lower(X), out=self._run_max)
-        self._run_out |= ~self.region.contains(X)
+        d, out = self._dist_out(X)
+        np.maximum(self._run_max, d, out=self._run_max)
+        self._run_out |= out
 
     def end_period(self, k: int) -> None:
         """Fold the per-run maxima of period ``k`` into the statistics."""

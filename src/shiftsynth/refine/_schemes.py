@@ -45,7 +45,7 @@ from shiftsynth.core.model import Diffusion, Inputs, NonlinearDrift, System
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.refine._maps import affine_flow, letter_drifts, letter_inputs, ou_covariance
 
-__all__ = ["METHODS", "Scheme", "build_scheme", "drift_function"]
+__all__ = ["METHODS", "Scheme", "build_scheme", "deterministic_step", "drift_function"]
 
 METHODS = ("auto", "exponential", "rk4", "euler")
 
@@ -271,3 +271,31 @@ def build_scheme(system: System, inputs: Inputs, tau: float, substeps: int, meth
     build = {"exponential": _exponential, "rk4": _rk4, "euler": _euler}[name]
     step, p = build(system, inputs, h)
     return Scheme(name, substeps, p, step)
+
+
+def deterministic_step(system: System, inputs: Inputs, tau: float, substeps: int):
+    """Noise-free substep ``step(X, letter)`` on ``X`` (n, R) and the substeps per period.
+
+    Linear-type drift: the exact flow over ``tau / substeps``; nonlinear drift: four
+    RK4 steps per substep; discrete time: the map (one step per period).
+    """
+    if system.time == "discrete":
+        return drift_function(system, inputs), 1
+    h = tau / substeps
+    if isinstance(system.drift, NonlinearDrift):
+        f = drift_function(system, inputs)
+
+        def rk4_step(X, letter):
+            for _ in range(4):
+                X = _rk4_flow(f, X, letter, 0.25 * h)
+            return X
+
+        return rk4_step, substeps
+    A, b = letter_drifts(system, inputs)
+    flows = [affine_flow(Al, bl, h) for Al, bl in zip(A, b, strict=True)]
+
+    def flow_step(X, letter):
+        E, d = flows[letter]
+        return E @ X + d[:, None]
+
+    return flow_step, substeps

@@ -11,8 +11,9 @@ Randomness: the runs are split into blocks of ``BLOCK`` runs, each with its own
 stream spawned from ``numpy.random.SeedSequence(seed)``; a chunk is a whole
 number of blocks. So run ``i`` sees the same noise whatever the chunk size,
 and the statistics agree across chunk sizes up to floating-point rounding.
-A separate pilot stream (``PILOT`` runs, independent of the main runs) chooses
-the candidate points for the moment-distance bound.
+A separate pilot stream (``PILOT`` runs, independent of the main runs; with given
+initial samples it starts from the first ``PILOT`` of them) chooses the candidate
+points for the moment-distance bound.
 
 Examples
 --------
@@ -38,12 +39,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from shiftsynth.core._arrays import freeze_fields
-from shiftsynth.core.model import Inputs, NonlinearDrift, System
+from shiftsynth.core.model import Inputs, System
 from shiftsynth.errors import ShapeError, UnsupportedError
 from shiftsynth.refine._accumulate import SetAccumulator
-from shiftsynth.refine._maps import affine_flow, letter_drifts
 from shiftsynth.refine._project import candidates as _candidates
-from shiftsynth.refine._schemes import Scheme, build_scheme, drift_function
+from shiftsynth.refine._schemes import Scheme, build_scheme, deterministic_step
 from shiftsynth.refine._stats import CoMoments, Moments
 
 __all__ = ["BLOCK", "PILOT", "NoiseFree", "SetStats", "Simulation", "noise_free", "simulate"]
@@ -250,7 +250,8 @@ def _check_letters(letters, inputs: Inputs) -> np.ndarray:
 
 
 def _check_positive(name: str, value, minimum: int = 1) -> int:
-    if isinstance(value, bool) or int(value) != value or value < minimum:
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if not (number and float(value).is_integer() and value >= minimum):
         raise UnsupportedError(f"{name} must be an integer >= {minimum}; got {value!r}")
     return int(value)
 
@@ -304,33 +305,7 @@ def noise_free(system: System, inputs: Inputs, x0, letters, tau: float, substeps
     substeps = _check_positive("substeps", substeps)
     x = _check_x0(x0, system.n, 1).reshape(system.n, 1)
     K = letters.shape[0]
-    if system.time == "discrete":
-        f = drift_function(system, inputs)
-        step = f
-        S = 1
-    elif isinstance(system.drift, NonlinearDrift):
-        f = drift_function(system, inputs)
-        h = tau / substeps / 4
-
-        def step(X, l):
-            for _ in range(4):
-                k1 = f(X, l)
-                k2 = f(X + 0.5 * h * k1, l)
-                k3 = f(X + 0.5 * h * k2, l)
-                k4 = f(X + h * k3, l)
-                X = X + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-            return X
-
-        S = substeps
-    else:
-        A, b = letter_drifts(system, inputs)
-        flows = [affine_flow(A[l], b[l], tau / substeps) for l in range(len(b))]
-
-        def step(X, l):
-            E, d = flows[l]
-            return E @ X + d[:, None]
-
-        S = substeps
+    step, S = deterministic_step(system, inputs, tau, substeps)
     sub = np.empty((K * S + 1, system.n))
     sub[0] = x[:, 0]
     for k, l in enumerate(letters):
@@ -447,6 +422,20 @@ def _set_candidates(sets: dict, reference: np.ndarray, pilot: np.ndarray) -> dic
     }
 
 
+def _accumulators(system, inputs, scheme, x0, letters, tau, substeps, sets, runs, pilot_gen, inter) -> dict:
+    """One SetAccumulator per set, with candidate points from the noise-free state and a pilot run."""
+    if not sets:
+        return {}
+    n, K = system.n, letters.shape[0]
+    reference = noise_free(system, inputs, x0 if x0.ndim == 1 else x0.mean(axis=0), letters, tau, substeps).states
+    # the pilot sample is stored at every instant: cap it at about 64 MB
+    M = int(min(runs, PILOT, max(64, 64e6 // ((K + 1) * n * 8))))
+    P0 = np.broadcast_to(x0, (M, n)) if x0.ndim == 1 else x0[:M]
+    pilot = _pilot(scheme, np.array(P0.T, float), letters, pilot_gen)
+    cands = _set_candidates(sets, reference, pilot)
+    return {name: SetAccumulator(region, cands[name], K, inter) for name, region in sets.items()}
+
+
 def simulate(
     system: System,
     inputs: Inputs,
@@ -508,6 +497,7 @@ def simulate(
     """
     letters = _check_letters(letters, inputs)
     runs = _check_positive("runs", runs)
+    seed = _check_positive("seed", seed, 0)
     substeps = _check_positive("substeps", substeps)
     keep = min(_check_positive("keep", keep, 0), runs)
     chunk_runs = BLOCK * -(-_check_positive("chunk", chunk) // BLOCK)
@@ -519,12 +509,7 @@ def simulate(
     scheme = build_scheme(system, inputs, tau, substeps, method)
     inter = bool(inter_sample) and scheme.steps > 1
     gens, (pilot_gen,) = _blocks(runs, seed)
-    reference = noise_free(system, inputs, x0 if x0.ndim == 1 else x0.mean(axis=0), letters, tau, substeps).states
-    M = int(min(runs, PILOT, max(64, 64e6 // ((K + 1) * n * 8))))
-    P0 = np.broadcast_to(x0, (M, n)) if x0.ndim == 1 else x0[:M]
-    pilot = _pilot(scheme, np.array(P0.T, float), letters, pilot_gen) if sets else None
-    cands = _set_candidates(sets, reference, pilot) if sets else {}
-    accs = {name: SetAccumulator(region, cands[name], K, inter) for name, region in sets.items()}
+    accs = _accumulators(system, inputs, scheme, x0, letters, tau, substeps, sets, runs, pilot_gen, inter)
     streams = _Streams(n, K, scheme.steps, keep, accs)
     for start in range(0, runs, chunk_runs):
         stop = min(runs, start + chunk_runs)
