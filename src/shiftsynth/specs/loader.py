@@ -99,6 +99,7 @@ def loads_spec(text: str, *, path: str = "<string>") -> Spec:
         msg = _TOML_POS.sub("", msg).strip()
         raise SpecSyntaxError(f"TOML syntax error: {msg[0].lower() + msg[1:]}", path=path, line=line, column=col) from None
     r = Reader(path, data, key_positions(text))
+    r.text = text
     r.check_keys("", _TOP)
     system = _read_system(r)
     inputs = _read_inputs(r, system)

@@ -1,0 +1,98 @@
+"""Bit-packed rows for the implicit arena: extraction of bit ranges and spreading of bits.
+
+A *packed row* holds ``n`` booleans as little-endian bits of ``uint64`` words
+(bit ``i`` is bit ``i % 64`` of word ``i // 64``); bits at and beyond ``n``
+are zero. Every function works on 2-D arrays of rows.
+
+Examples
+--------
+>>> import numpy as np
+>>> B = np.array([[1, 0, 1, 1, 0, 0, 1]], bool)
+>>> P = pack(B)
+>>> unpack(P, 7).astype(int).tolist()
+[[1, 0, 1, 1, 0, 0, 1]]
+>>> unpack(bit_range(P, 2, 4), 4).astype(int).tolist()
+[[1, 1, 0, 0]]
+>>> unpack(spread(pack(np.array([[1, 0, 1]], bool)), 3, 3), 9).astype(int).tolist()
+[[1, 1, 1, 0, 0, 0, 1, 1, 1]]
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+
+__all__ = ["bit_range", "n_words", "pack", "spread", "unpack", "valid_mask"]
+
+
+def n_words(n: int) -> int:
+    """Words needed for ``n`` bits."""
+    return (n + 63) // 64
+
+
+def pack(B: np.ndarray) -> np.ndarray:
+    """Pack boolean rows (shape (m, n)) into uint64 words (shape (m, n_words(n)))."""
+    B = np.asarray(B, bool)
+    m, n = B.shape
+    by = np.packbits(B, axis=1, bitorder="little")
+    out = np.zeros((m, n_words(n) * 8), np.uint8)
+    out[:, : by.shape[1]] = by
+    return out.view(np.uint64)
+
+
+def unpack(P: np.ndarray, n: int) -> np.ndarray:
+    """Unpack rows of words into booleans (shape (m, n))."""
+    return np.unpackbits(np.ascontiguousarray(P).view(np.uint8), axis=1, count=n, bitorder="little").view(bool)
+
+
+def valid_mask(n: int) -> np.ndarray:
+    """One row with bits ``0 .. n-1`` set."""
+    w = np.full(n_words(n), np.uint64(0xFFFFFFFFFFFFFFFF))
+    r = n % 64
+    if r:
+        w[-1] = np.uint64((1 << r) - 1)
+    return w
+
+
+def bit_range(P: np.ndarray, start: int, length: int) -> np.ndarray:
+    """Bits ``start .. start+length-1`` of every row, moved to bit 0 (shape (m, n_words(length)))."""
+    m = P.shape[0]
+    w0, s = divmod(start, 64)
+    nw = n_words(length)
+    W = np.zeros((m, nw + 1), np.uint64)
+    avail = min(nw + 1, P.shape[1] - w0)
+    W[:, :avail] = P[:, w0 : w0 + avail]
+    if s:
+        out = (W[:, :nw] >> np.uint64(s)) | (W[:, 1 : nw + 1] << np.uint64(64 - s))
+    else:
+        out = W[:, :nw].copy()
+    r = length % 64
+    if r:
+        out[:, -1] &= np.uint64((1 << r) - 1)
+    return out
+
+
+@cache
+def _spread_table(L: int) -> np.ndarray:
+    """Byte ``b`` -> the ``L`` bytes in which each bit of ``b`` is repeated ``L`` times."""
+    bits = np.unpackbits(np.arange(256, dtype=np.uint8)[:, None], axis=1, bitorder="little").astype(bool)
+    rep = np.repeat(bits, L, axis=1)  # (256, 8 L)
+    return np.packbits(rep, axis=1, bitorder="little")  # (256, L)
+
+
+def spread(P: np.ndarray, n: int, L: int) -> np.ndarray:
+    """Repeat every bit ``L`` times: ``out[i] = P[i // L]`` for ``i < n L`` (shape (m, n_words(n L)))."""
+    m = P.shape[0]
+    nbytes = (n + 7) // 8
+    by = np.ascontiguousarray(P).view(np.uint8)[:, :nbytes]
+    out_bytes = _spread_table(L)[by].reshape(m, nbytes * L)
+    total = n_words(n * L) * 8
+    out = np.zeros((m, total), np.uint8)
+    k = min(total, out_bytes.shape[1])
+    out[:, :k] = out_bytes[:, :k]
+    res = out.view(np.uint64)
+    r = (n * L) % 64
+    if r:
+        res[:, -1] &= np.uint64((1 << r) - 1)
+    return res

@@ -1,0 +1,124 @@
+"""The preferred-input objective: maximise the long-run frequency of preferred inputs among winning plays.
+
+Upper bound. Project the winning region W of the product onto the shift graph:
+a shift edge ``x -> x'`` is allowed when some ``(q, x)`` in W has its edge into
+``x'`` inside W. Every winning play projects onto a path of allowed edges. Cut
+such a path into blocks of ``h`` steps: each block collects at most ``V_h(s)``
+preferred inputs, ``V_h`` the h-step optimum on the allowed graph from the
+block's first state. So no winning play starting in a set R closed under
+allowed edges has a long-run frequency above ``max_{s in R} V_h(s) / h``, for
+every h. Also, summing ``V_h(c) >= w_k(c) + V_{h-k}(c^{+k})`` (``k`` steps along a
+best cycle) over the cycle's states shows that ``max_s (V_h(s) - V_{h-k}(s)) / k``
+is at least the best cycle mean, for every k; this bound loses the transient
+and converges much faster. The bound reported is the minimum of
+both over the horizons computed.
+
+Achieved value. The strategy (:mod:`shiftsynth.core.strategy`) picks, among
+admissible moves, the one maximising ``weight + V_H(successor)``; with a
+*patience* P it postpones pursuing acceptance by up to P steps. Schedules from
+the initial state are simulated for several P and the best is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shiftsynth.solvers.bits import bit_range, spread, unpack
+
+__all__ = ["preference_values"]
+
+_LOW = np.int16(-30000)
+_K = 12  # increments over up to this many steps
+
+
+def _allowed(arena, W: np.ndarray) -> list[np.ndarray]:
+    """Per letter ``a``: shift states (little-endian order) with an allowed edge under ``a``."""
+    LW = arena.lift(W)
+    out = []
+    for a in range(arena.L):
+        blk = spread(bit_range(LW, a * arena.R, arena.R), arena.R, arena.L) & W
+        out.append(unpack(np.bitwise_or.reduce(blk, axis=0)[None], arena.n_x)[0].copy())
+    return out
+
+
+def _reach(arena, start: np.ndarray, allowed: list[np.ndarray]) -> np.ndarray:
+    S = start.copy()
+    R, L = arena.R, arena.L
+    while True:
+        nxt = np.zeros(arena.n_x, bool)
+        for a, ok in enumerate(allowed):
+            X = (S & ok).reshape(R, L)
+            blk = nxt[a * R : (a + 1) * R]
+            for d in range(L):  # OR of the column views: faster than a reduction over a short axis
+                blk |= X[:, d]
+        Sn = S | nxt
+        if np.array_equal(Sn, S):
+            return S
+        S = Sn
+
+
+def preference_values(arena, W: np.ndarray, weight: np.ndarray, *, horizon: int, start_x: np.ndarray | None = None):
+    """Projected value iteration and the block upper bound (implicit arena).
+
+    Parameters
+    ----------
+    arena : ShiftProductArena
+    W : packed winning region
+    weight : ndarray of bool, shape (L,)
+        Preferred letters.
+    horizon : int
+    start_x : ndarray of bool, shape (n_x,), optional
+        Initial shift states (big-endian); the bound is taken over what they reach.
+
+    Returns
+    -------
+    V : ndarray of float32, shape (n_x,)
+        ``V_H`` per shift state (big-endian order), ``-inf`` outside the projection of W.
+    bound : float
+    best_h : int
+    """
+    allowed = _allowed(arena, W)
+    inW = unpack(np.bitwise_or.reduce(W, axis=0)[None], arena.n_x)[0].copy()
+    if start_x is None:
+        reach = inW
+    else:
+        reach = _reach(arena, np.asarray(start_x, bool)[arena.perm] & inW, allowed)
+    V = np.where(inW, np.int16(0), _LOW).astype(np.int16)
+    bound, best_h = np.inf, 0
+    w = np.asarray(weight, np.int16)
+    R, L = arena.R, arena.L
+    if not reach.any():
+        return np.full(arena.n_x, -np.inf, np.float32), 0.0, 0
+    # little-endian order: y = j L + u_1, and every state of row j has the successor j + a R under a
+    # values below 0 mean "no allowed path": with _LOW = -30000 and h <= 127 they never climb above 0
+    allowed2 = [al.reshape(R, L) for al in allowed]
+    horizon = min(horizon, 127)
+    stable = 0
+    history = [V]  # V_{h-1}, V_{h-2}, ... (at most _K of them)
+    for h in range(1, horizon + 1):
+        Vn = np.full((R, L), _LOW, np.int16)
+        for a in range(L):
+            M = V[a * R : (a + 1) * R] + w[a]
+            np.maximum(Vn, np.broadcast_to(M[:, None], (R, L)), out=Vn, where=allowed2[a])
+        Vn = Vn.reshape(-1)
+        # two valid bounds: the block bound max V_h / h, and the increment bound max (V_h - V_{h-1})
+        # (summing V_h(c) >= w + V_{h-1}(next c) around a best cycle shows some increment is >= its mean)
+        b = float(np.max(Vn, where=reach, initial=_LOW)) / h
+        ok = reach & (Vn >= 0)
+        for k, Vk in enumerate(history, start=1):
+            if h - k >= 1:
+                inc = np.max(np.subtract(Vn, Vk, dtype=np.int16), where=ok & (Vk >= 0), initial=-1)
+                if inc >= 0:
+                    b = min(b, float(inc) / k)
+        history = [Vn, *history[: _K - 1]]
+        V = Vn
+        if b < bound - 1e-12:
+            bound, best_h, stable = b, h, 0
+        else:
+            stable += 1
+        if bound <= 0 or stable >= _K:
+            break
+    Vf = np.where(V >= 0, V.astype(np.float32), np.float32(-np.inf))
+    Vx = np.empty_like(Vf)
+    Vx[arena.perm] = Vf
+    return Vx, float(min(bound, 1.0)), best_h

@@ -1,0 +1,207 @@
+"""Synthesis on the shift-automaton product: solve, extract a strategy, optimise the preferred input."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from shiftsynth.core.abstraction import Abstraction
+from shiftsynth.core.solution import Preference, Solution, Status
+from shiftsynth.core.strategy import Strategy
+from shiftsynth.errors import UnsupportedError
+from shiftsynth.solvers.fixpoints import co_buchi, generalized_buchi, safety
+from shiftsynth.solvers.prefer import preference_values
+from shiftsynth.solvers.product import ShiftProductArena
+from shiftsynth.solvers.schedules import improve_schedule
+from shiftsynth.solvers.zielonka import zielonka
+
+__all__ = ["PATIENCES", "Solved", "solve_only", "solve_product", "synthesize"]
+
+logger = logging.getLogger(__name__)
+
+#: patience values tried for the preferred-input objective
+PATIENCES = (0, 1, 2, 3, 4, 6, 8, 12, 16, 24, 32)
+
+
+def solve_product(arena, aut) -> tuple:
+    """Solve the game of the automaton's acceptance on ``arena``.
+
+    Returns
+    -------
+    win : arena array
+    layers : list of lists of arena arrays (Büchi-like, co-Büchi) or []
+    moves : ndarray of int16 or None (parity)
+    iterations : dict
+    """
+    kind = aut.kind
+    if kind == "safety":
+        res = safety(arena)
+        return res.win, [], None, res.iterations
+    if kind in ("buchi", "generalized-buchi"):
+        res = generalized_buchi(arena, [arena.marks(j) for j in range(aut.n_sets)])
+        return res.win, res.layers, None, res.iterations
+    if kind == "co-buchi":
+        res = co_buchi(arena, arena.marks(0))
+        return res.win, res.layers, None, res.iterations
+    if kind == "parity":
+        res = zielonka(arena)
+        return res.win, [], res.strategy, {"calls": res.calls}
+    raise UnsupportedError(f"no solver for acceptance kind {kind!r}")
+
+
+def _strategy(arena, aut, kind, win_p, layers, moves, weight=None, value=None, patience=0) -> Strategy:
+    succ = np.where(arena.delta_kept < 0, 0, arena.delta_kept)
+    marks = np.asarray(aut.marks)[arena.q_index]
+    sk = {"safety": "safety", "buchi": "buchi", "generalized-buchi": "buchi"}.get(kind, kind)
+    stacked = arena.stack_layers(layers) if layers and all(layers) else None
+    moves_y = None if moves is None else moves[:, arena.perm]
+    return Strategy(
+        sk,
+        arena.N,
+        arena.L,
+        arena.C,
+        arena.E,
+        arena.ell,
+        succ,
+        marks,
+        arena.initial_q,
+        win_p,
+        stacked,
+        moves_y,
+        weight,
+        value,
+        patience,
+        arena.ab.letter_names,
+    )
+
+
+class Solved:
+    """The solved product before strategy extraction (see :func:`solve_only`)."""
+
+    def __init__(self, arena, aut, win_p, layers, moves, iters, t_arena, t_solve) -> None:
+        self.arena, self.aut = arena, aut
+        self.win_p, self.layers, self.moves, self.iters = win_p, layers, moves, iters
+        self.initial_win = arena.to_bool(win_p[arena.initial_q : arena.initial_q + 1])[0]
+        self.info = {
+            "automaton_states": aut.n_states,
+            "automaton_states_kept": arena.n_q,
+            "arena_states": arena.n_states,
+            "winning_states": arena.count(win_p),
+            "initial_winning_states": int(np.count_nonzero(self.initial_win)),
+            "iterations": iters,
+            "seconds": {"arena": t_arena, "solve": t_solve},
+        }
+
+
+def solve_only(ab: Abstraction, aut) -> Solved:
+    """Build the implicit product arena and solve its game (no strategy yet)."""
+    t0 = time.perf_counter()
+    arena = ShiftProductArena(ab, aut)
+    t_arena = time.perf_counter() - t0
+    win_p, layers, moves, iters = solve_product(arena, aut)
+    return Solved(arena, aut, win_p, layers, moves, iters, t_arena, time.perf_counter() - t0 - t_arena)
+
+
+def synthesize(
+    ab: Abstraction,
+    aut,
+    *,
+    prefer: np.ndarray | None = None,
+    prefer_name: str = "",
+    initial_state: int | None = None,
+    horizon: int = 48,
+    solved: Solved | None = None,
+) -> Solution:
+    """Solve the product of an abstraction with a deterministic automaton, extract strategy and schedule.
+
+    Parameters
+    ----------
+    ab : Abstraction
+    aut : DeterministicAutomaton
+    prefer : ndarray of bool, shape (n_controlled,), optional
+        Controlled modes whose long-run frequency is maximised among winning strategies.
+    prefer_name : str
+        Name of the preferred proposition, for reports.
+    initial_state : int, optional
+        Shift state to build the schedule from (the one related to the concrete x0).
+    horizon : int
+        Value-iteration horizon of the preference objective.
+    solved : Solved, optional
+        A result of :func:`solve_only` for the same inputs (avoids solving twice).
+
+    Returns
+    -------
+    Solution
+    """
+    sv = solve_only(ab, aut) if solved is None else solved
+    arena, win_p, layers, moves = sv.arena, sv.win_p, sv.layers, sv.moves
+    initial_win = sv.initial_win
+    info = {**sv.info, "seconds": dict(sv.info["seconds"])}
+    status = Status.REALIZABLE if initial_win.any() else Status.UNREALIZABLE
+    if status is Status.UNREALIZABLE:
+        st = _strategy(arena, aut, aut.kind, win_p, [], None)
+        return Solution(status, aut.kind, initial_win, st, None, None, None, info)
+    t1 = time.perf_counter()
+    weight = value = None
+    bound = best_h = None
+    if prefer is not None:
+        weight = np.asarray(prefer, bool)[np.arange(arena.L) // arena.E]
+        start = np.zeros(arena.n_x, bool)
+        if initial_state is not None and initial_win[initial_state]:
+            start[initial_state] = True
+        else:
+            start = initial_win.copy()
+        value, bound, best_h = preference_values(arena, win_p, weight, horizon=horizon, start_x=start)
+    strategy = _strategy(arena, aut, aut.kind, win_p, layers, moves, weight, value, 0)
+    preference = schedule = None
+    if prefer is not None:
+        strategy, preference, schedule = _best_patience(
+            arena, aut, strategy, weight, bound, best_h, initial_state, initial_win, prefer_name
+        )
+    elif initial_state is not None and initial_win[initial_state] and arena.E == 1:
+        schedule = strategy.schedule(initial_state)
+    info["seconds"]["strategy"] = time.perf_counter() - t1
+    x0 = initial_state if schedule is not None else None
+    return Solution(status, aut.kind, initial_win, strategy, preference, schedule, x0, info)
+
+
+def _best_patience(arena, aut, strategy, weight, bound, best_h, x0, initial_win, name):
+    """Try patiences and short periodic words; return (strategy, Preference, Schedule)."""
+    if arena.E > 1 or x0 is None or not initial_win[x0]:
+        why = (
+            "the schedule depends on the environment's moves"
+            if arena.E > 1
+            else "no winning initial state to build a schedule from"
+        )
+        return strategy, Preference(name, None, bound, best_h, 0, why), None
+    tried = []
+    best = (-1.0, 0, strategy, None)
+    patiences = PATIENCES if aut.kind in ("buchi", "generalized-buchi") else (0,)
+    for P in patiences:
+        st = strategy.with_patience(P)
+        sched = st.schedule(x0)
+        freq = sched.frequency(weight)
+        tried.append((P, freq))
+        if freq > best[0] + 1e-12:
+            best = (freq, P, st, sched)
+        if freq >= bound - 1e-9:
+            break
+    freq, P, st, sched = best
+    how = f"the strategy with patience {P}"
+    if freq < bound - 1e-9:
+        better = improve_schedule(st, x0, weight, sched)
+        if better is not None and better.frequency(weight) > freq + 1e-12:
+            sched, freq = better, better.frequency(weight)
+            how = "a short periodic word after the strategy's lead-in"
+    if freq >= bound - 1e-9:
+        why = f"{how} attains the upper bound: it is optimal"
+    elif aut.kind in ("buchi", "generalized-buchi"):
+        why = (
+            f"acceptance forces detours: the best cycle inside the winning region allows at most {bound:.4g}; "
+            f"{how} reaches {freq:.4g}"
+        )
+    else:
+        why = f"{how} reaches {freq:.4g}; the bound {bound:.4g} may not be attainable from this initial state"
+    return st, Preference(name, freq, bound, best_h, P, why, tuple(tried)), sched
