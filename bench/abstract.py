@@ -80,15 +80,11 @@ def main() -> None:
     cases = [("3^12", spec.inputs, 12, 5), ("3^14", spec.inputs, 14, 5)]
     if not args.quick:
         cases += [("3^16", spec.inputs, 16, 1), ("2^24", two, 24, 1)]
-    print(
-        f"{'case':>6} {'states':>12} | {'shiftsynth s':>12} {'MB':>7} | {'baseline s':>10} {'MB':>7} | {'time ratio':>10} {'mem ratio':>9}"
-    )
+    print(f"{'case':>6} {'states':>12} | {'shiftsynth s':>12} {'MB':>7} | {'baseline s':>10} {'MB':>7} | {'time ratio':>10} {'mem ratio':>9}")
     for name, inputs, N, reps in cases:
         maps = affine_maps(spec.system, inputs, spec.abstraction.tau)
         props = spec.propositions[:1]
-        t_s, m_s = measure(
-            lambda inputs=inputs, props=props, N=N: build_abstraction(spec.system, inputs, spec.abstraction, props, rel, N), reps
-        )
+        t_s, m_s = measure(lambda inputs=inputs, props=props, N=N: build_abstraction(spec.system, inputs, spec.abstraction, props, rel, N), reps)
         t_b, m_b = measure(lambda maps=maps, N=N: baseline(maps.Ad[0], maps.bd, spec.abstraction.source, N, W.lo, W.hi), reps)
         # same answer
         ours = build_abstraction(spec.system, inputs, spec.abstraction, props, rel, N).abstraction.count("safe")
@@ -101,9 +97,7 @@ def main() -> None:
     # refusal of a request that cannot fit
     t = time.perf_counter()
     try:
-        build_abstraction(
-            spec.system, spec.inputs, dataclasses.replace(spec.abstraction), spec.propositions, rel, 30, keep_outputs=True
-        )
+        build_abstraction(spec.system, spec.inputs, dataclasses.replace(spec.abstraction), spec.propositions, rel, 30, keep_outputs=True)
     except Exception as err:  # we only time the refusal here
         print(f"refusal of 3^30 with outputs kept: {time.perf_counter() - t:.4f} s ({type(err).__name__})")
 

@@ -74,9 +74,7 @@ def test_discrete_traffic_label_count(discrete_prepared):
         Y = (Y @ A.T)[:, None, :] + U[None]
         Y = Y.reshape(-1, 5)
     expected = int(np.count_nonzero(np.all((Y > 0) & (Y < 15), axis=1)))
-    built = build_abstraction(
-        spec.system, spec.inputs, spec.abstraction, spec.propositions, discrete_prepared.analysis.data["relation"], 12
-    )
+    built = build_abstraction(spec.system, spec.inputs, spec.abstraction, spec.propositions, discrete_prepared.analysis.data["relation"], 12)
     assert built.abstraction.count("safe") == expected
     assert expected == 367_709  # regression value (computed by the lines above)
     np.testing.assert_array_equal(built.abstraction.has("safe"), np.all((Y > 0) & (Y < 15), axis=1))
@@ -226,9 +224,7 @@ def test_request_that_cannot_fit_is_refused_fast(traffic_prepared):
     spec = traffic_prepared.spec
     rel = traffic_prepared.analysis.data["relation"]
     t = time.perf_counter()
-    with pytest.raises(
-        CapacityError, match=r"abstracting 3\^30 = .* states needs about .*, more than the .* available; try a smaller N"
-    ):
+    with pytest.raises(CapacityError, match=r"abstracting 3\^30 = .* states needs about .*, more than the .* available; try a smaller N"):
         build_abstraction(spec.system, spec.inputs, spec.abstraction, spec.propositions, rel, 30, keep_outputs=True)
     assert time.perf_counter() - t < 1.0
     with pytest.raises(CapacityError, match="more than the 1 MB available"):
@@ -262,12 +258,7 @@ def test_abstract_cli_monte_carlo_nonlinear(capsys, examples):
 
     from shiftsynth.cli.main import main
 
-    assert (
-        main(
-            ["abstract", str(examples / "nonlinear.toml"), "--outputs", "probabilistic", "--delta", "0.15", "--N", "2", "--json"]
-        )
-        == 0
-    )
+    assert main(["abstract", str(examples / "nonlinear.toml"), "--outputs", "probabilistic", "--delta", "0.15", "--N", "2", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["labelling"] == "monte-carlo"
     sc = doc["labels"]["sample_count"]["safe"]

@@ -47,9 +47,7 @@ def test_stage_imports_only_what_it_may(path):
             continue
         parts = name.split(".")
         target = parts[1] if len(parts) > 1 else ""
-        assert target in ALLOWED[stage], (
-            f"{path.relative_to(SRC)} imports {name}; {stage} may import only {sorted(ALLOWED[stage])}"
-        )
+        assert target in ALLOWED[stage], f"{path.relative_to(SRC)} imports {name}; {stage} may import only {sorted(ALLOWED[stage])}"
 
 
 def test_files_stay_small():

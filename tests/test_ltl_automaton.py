@@ -23,8 +23,7 @@ def _gfa(**kw):
     [
         (
             {"delta": np.array([[0, 0, 0]])},
-            "DeterministicAutomaton: delta has shape (1, 3); expected (n_states, 2) with n_states >= 1, "
-            "one column per letter over 1 propositions",
+            "DeterministicAutomaton: delta has shape (1, 3); expected (n_states, 2) with n_states >= 1, one column per letter over 1 propositions",
         ),
         ({"delta": np.array([[0, 1]])}, "DeterministicAutomaton: delta has entries outside 0 .. 0 (every entry must be a state)"),
         ({"initial": 1}, "DeterministicAutomaton: initial is 1; expected a state 0 .. 0"),

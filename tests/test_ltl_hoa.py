@@ -64,9 +64,7 @@ def _agree(a1, a2, n_letters, rng, n=60):
         assert a1.accepts_lasso(prefix, cycle) == a2.accepts_lasso(prefix, cycle), (prefix, cycle)
 
 
-SHARED_FILES = [
-    (sub, stem) for sub in ("", "prism_p") for stem in sorted(EXAMPLES) if (SHARED / "hoa" / sub / f"{stem}.hoa").exists()
-]
+SHARED_FILES = [(sub, stem) for sub in ("", "prism_p") for stem in sorted(EXAMPLES) if (SHARED / "hoa" / sub / f"{stem}.hoa").exists()]
 
 
 @shared
@@ -135,9 +133,7 @@ def test_malformed_hoa_messages(text, message):
 
 def test_unsupported_hoa():
     alt = 'HOA: v1\nStates: 2\nStart: 0&1\nAP: 1 "a"\nAcceptance: 1 Inf(0)\n--BODY--\n--END--\n'
-    with pytest.raises(
-        UnsupportedError, match=r"^x\.hoa:3: conjunctive start states \(alternating automata\) are not supported$"
-    ):
+    with pytest.raises(UnsupportedError, match=r"^x\.hoa:3: conjunctive start states \(alternating automata\) are not supported$"):
         parse_hoa(alt, path="x.hoa")
     nondet_fin = 'HOA: v1\nStates: 1\nStart: 0\nAP: 1 "a"\nAcceptance: 1 Fin(0)\n--BODY--\nState: 0\n[t] 0\n[0] 0 {0}\n--END--\n'
     with pytest.raises(UnsupportedError) as info:

@@ -188,10 +188,7 @@ ERRORS = [
     ),
     (
         "G (F)",
-        "examples/door.toml:3:5: syntax error: unexpected ')'\n"
-        "    G (F)\n"
-        "        ^\n"
-        "expected a proposition, 'true', '!', 'G', 'F', 'X' or '('",
+        "examples/door.toml:3:5: syntax error: unexpected ')'\n    G (F)\n        ^\nexpected a proposition, 'true', '!', 'G', 'F', 'X' or '('",
     ),
     (
         "open closed",

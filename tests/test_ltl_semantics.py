@@ -90,9 +90,7 @@ def test_rejecting_states_have_empty_language(seed):
         aut = translate(render(f), PROPS[2])
         for q in map(int, aut.rejecting.nonzero()[0]):
             # every word read from a rejecting state is rejected: rebuild the automaton started there
-            sub = DeterministicAutomaton(
-                aut.prop_names, aut.delta, q, aut.kind, aut.marks, aut.n_sets, aut.priority, aut.rejecting
-            )
+            sub = DeterministicAutomaton(aut.prop_names, aut.delta, q, aut.kind, aut.marks, aut.n_sets, aut.priority, aut.rejecting)
             assert not any(sub.accepts_lasso(*random_lasso(rng, 4)) for _ in range(20))
 
 

@@ -61,9 +61,7 @@ def _brute_outputs(onestep, x_s, N):
     return np.array(out)
 
 
-CASES = [
-    (s, sw, dt, nz) for s in range(4) for sw in (False, True) for dt in (False, True) for nz in ("multiplicative", "additive")
-]
+CASES = [(s, sw, dt, nz) for s in range(4) for sw in (False, True) for dt in (False, True) for nz in ("multiplicative", "additive")]
 
 
 @pytest.mark.parametrize("seed,switched,discrete,noise", CASES)
@@ -133,9 +131,7 @@ def test_exact_moment_matches_per_transition_formula(seed, switched, discrete, n
             e = np.eye(system.n)
             c0 = Ew(np.zeros(system.n), a)
             lin = np.array([(Ew(e[i], a) - Ew(-e[i], a)) / 2 for i in range(system.n)])  # 2 q_i
-            quad = np.array(
-                [[(Ew(e[i] + e[j], a) - Ew(e[i], a) - Ew(e[j], a) + c0) / 2 for j in range(system.n)] for i in range(system.n)]
-            )
+            quad = np.array([[(Ew(e[i] + e[j], a) - Ew(e[i], a) - Ew(e[j], a) + c0) / 2 for j in range(system.n)] for i in range(system.n)])
             g = Ad.T @ P @ delta + quad @ h + lin / 2
             k = delta @ P @ delta + Ew(h, a)
             b = np.sqrt(g @ Pinv @ g)

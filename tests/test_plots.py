@@ -62,8 +62,6 @@ def test_missing_matplotlib(run, tmp_path, monkeypatch):
     for name in [m for m in sys.modules if m == "matplotlib" or m.startswith("matplotlib.")]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setitem(sys.modules, "matplotlib", None)
-    with pytest.raises(
-        MissingDependencyError, match=r"plots require matplotlib; install it with `pip install shiftsynth\[plot\]`"
-    ):
+    with pytest.raises(MissingDependencyError, match=r"plots require matplotlib; install it with `pip install shiftsynth\[plot\]`"):
         plots.plot_realizations(sim, W, tmp_path / "x.png")
     assert not any(tmp_path.iterdir())

@@ -82,9 +82,7 @@ def assert_within_se(sim, mean, second, k=4.0):
     zm = np.abs(sim.mean - mean) / tol_m
     zS = np.abs(sim.second_moment - second) / tol_S
     assert zm.max() <= 1.0, f"mean off by {zm.max() * k:.2f} standard errors at {np.unravel_index(zm.argmax(), zm.shape)}"
-    assert zS.max() <= 1.0, (
-        f"second moment off by {zS.max() * k:.2f} standard errors at {np.unravel_index(zS.argmax(), zS.shape)}"
-    )
+    assert zS.max() <= 1.0, f"second moment off by {zS.max() * k:.2f} standard errors at {np.unravel_index(zS.argmax(), zS.shape)}"
 
 
 def weighted_error(mean, cov, xbar, P):
@@ -225,9 +223,7 @@ def test_random_linear_matches_exact_moments(kind):
     assert_within_se(sim, m, S)
 
 
-@pytest.mark.parametrize(
-    "diffusion", [Diffusion("multiplicative", G=0.05 * np.eye(5)[None]), Diffusion("additive", Sigma=0.3 * np.eye(5)[:, :2])]
-)
+@pytest.mark.parametrize("diffusion", [Diffusion("multiplicative", G=0.05 * np.eye(5)[None]), Diffusion("additive", Sigma=0.3 * np.eye(5)[:, :2])])
 def test_discrete_time_matches_exact_moments(examples, diffusion):
     s = load_spec(examples / "traffic_discrete.toml")
     system = s.system.with_diffusion(diffusion)
@@ -273,12 +269,8 @@ N = 2
 def test_nonlinear_example_converges_in_substeps(examples):
     s = load_spec(examples / "nonlinear.toml")
     letters = [0, 2, 1, 2, 0]
-    coarse = simulate(
-        s.system, s.inputs, s.initial, letters, s.abstraction.tau, runs=10000, seed=1, substeps=20, inter_sample=False
-    )
-    fine = simulate(
-        s.system, s.inputs, s.initial, letters, s.abstraction.tau, runs=10000, seed=2, substeps=200, inter_sample=False
-    )
+    coarse = simulate(s.system, s.inputs, s.initial, letters, s.abstraction.tau, runs=10000, seed=1, substeps=20, inter_sample=False)
+    fine = simulate(s.system, s.inputs, s.initial, letters, s.abstraction.tau, runs=10000, seed=2, substeps=200, inter_sample=False)
     se = np.sqrt(coarse.mean_se**2 + fine.mean_se**2) + 1e-12
     assert np.abs(coarse.mean - fine.mean).max() <= (4 * se).max()
     cov_se = np.sqrt(coarse.second_moment_se**2 + fine.second_moment_se**2) + 1e-12
@@ -351,9 +343,7 @@ def test_streaming_statistics_equal_stored_samples(small):
     np.testing.assert_allclose(sim.mean, X.mean(axis=0), rtol=1e-12, atol=1e-12)
     D = X - X.mean(axis=0)
     np.testing.assert_allclose(sim.covariance, np.einsum("rki,rkj->kij", D, D) / len(X), rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(
-        sim.second_moment_std, (X[..., :, None] * X[..., None, :]).std(axis=0, ddof=1), rtol=1e-8, atol=1e-9
-    )
+    np.testing.assert_allclose(sim.second_moment_std, (X[..., :, None] * X[..., None, :]).std(axis=0, ddof=1), rtol=1e-8, atol=1e-9)
     S = sim.substeps
     for name, region in kw["sets"].items():
         st = sim.stats(name)

@@ -140,9 +140,7 @@ def build_abstraction(
     else:
         if itemsize == 4:
             if onestep.affine is None:
-                raise UnsupportedError(
-                    "float32 outputs are supported for linear-type systems only (the bound uses the affine maps)"
-                )
+                raise UnsupportedError("float32 outputs are supported for linear-type systems only (the bound uses the affine maps)")
             round_err = float32_error_bound(onestep.affine, x_s, np.asarray(relation["P"], float), N)
         robust = None
         if params.labelling == "robust":
@@ -192,9 +190,7 @@ def build_abstraction(
     return Built(ab, outputs, variances, info)
 
 
-def _label_probabilistic(
-    system, inputs, params, onestep, x_s, N, out_props, out_bits, labels, outputs, stats, meter, keep, progress
-):
+def _label_probabilistic(system, inputs, params, onestep, x_s, N, out_props, out_bits, labels, outputs, stats, meter, keep, progress):
     if params.delta is None:
         raise UnsupportedError("probabilistic outputs need [abstraction].delta")
     if not system.is_linear:
@@ -234,9 +230,7 @@ def _notes(params: AbstractionParams, stats: LabelStats, out_props, eps, probabi
                     )
                 else:
                     best = stats.min_upper.get(name, np.inf)
-                    notes[name] = (
-                        f"no state is labelled {name}: the smallest distance bound is {best:.3g} > delta = {params.delta:g}"
-                    )
+                    notes[name] = f"no state is labelled {name}: the smallest distance bound is {best:.3g} > delta = {params.delta:g}"
             elif labelling == "monte-carlo":
                 sc = getattr(stats, "sample_count", {}).get(name, {})
                 notes[name] = (
@@ -251,9 +245,7 @@ def _notes(params: AbstractionParams, stats: LabelStats, out_props, eps, probabi
                     f"sqrt(tr Cov + dist_2(m, A)^2)); the concrete system is then within {e} + delta of {name}"
                 )
         elif params.labelling == "robust":
-            notes[name] = (
-                f"{name} on states whose output's {e} ball lies in {name}: guarantees {name} itself (noise-free systems)"
-            )
+            notes[name] = f"{name} on states whose output's {e} ball lies in {name}: guarantees {name} itself (noise-free systems)"
         else:
             notes[name] = f"{name} on states whose output lies in {name}: guarantees the {e} inflation of {name}"
     return notes

@@ -165,8 +165,7 @@ def _jacobian_matrices(system: System, inputs: Inputs, domain) -> list[DriftMatr
             if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
                 i, j = np.argwhere(~(np.isfinite(lo) & np.isfinite(hi)))[0]
                 raise UnsupportedError(
-                    f"the Jacobian entry d f{i}/d x{j} is unbounded on the domain; "
-                    "shrink [abstraction].domain or reformulate the drift"
+                    f"the Jacobian entry d f{i}/d x{j} is unbounded on the domain; shrink [abstraction].domain or reformulate the drift"
                 )
             label = f"mode {inputs.names[ci]!r}" + (f"/{inputs.adversarial_names[ai]!r}" if inputs.n_adversarial else "")
             out.extend(_vertices(label, lo, hi, system.time == "discrete"))
@@ -184,9 +183,7 @@ def _vertices(label, lo, hi, discrete: bool) -> list[DriftMatrix]:
             mats.append(DriftMatrix(f"{label} (Jacobian vertex)", J))
         return mats
     if discrete:
-        raise UnsupportedError(
-            f"{label}: the Jacobian varies in {len(free)} entries; too many vertices for a discrete-time certificate"
-        )
+        raise UnsupportedError(f"{label}: the Jacobian varies in {len(free)} entries; too many vertices for a discrete-time certificate")
     center = (lo + hi) / 2
     radius = np.linalg.norm((hi - lo) / 2, 2)
     return [DriftMatrix(f"{label} (Jacobian centre, spread {radius:.3g})", center, float(radius))]
@@ -385,9 +382,7 @@ def search_certificate(
     return Certificate(P / np.linalg.eigvalsh(P)[0], use, kmax, kappa, "lmi", tuple(rates), _scope(system, domain), notes)
 
 
-def certificate_from_given(
-    P, system: System, inputs: Inputs, tau: float, *, kappa: float | None = None, domain=None
-) -> Certificate:
+def certificate_from_given(P, system: System, inputs: Inputs, tau: float, *, kappa: float | None = None, domain=None) -> Certificate:
     """Verify a user-given P; use the claimed rate when it holds, else the verified one.
 
     Raises

@@ -90,9 +90,7 @@ def _nonlinear_step(system: System, inputs: Inputs, tau: float, substeps: int):
     return step
 
 
-def one_step(
-    system: System, inputs: Inputs, tau: float, *, substeps: int | None = None, tol: float = 1e-10, probe=None
-) -> OneStep:
+def one_step(system: System, inputs: Inputs, tau: float, *, substeps: int | None = None, tol: float = 1e-10, probe=None) -> OneStep:
     """Build the one-period map of every letter.
 
     Parameters
@@ -154,9 +152,7 @@ def _suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
     return Phi, Z
 
 
-def iter_outputs(
-    onestep: OneStep, x_s: np.ndarray, N: int, *, max_rows: int = 1 << 21, dtype=np.float64
-) -> Iterator[tuple[int, np.ndarray]]:
+def iter_outputs(onestep: OneStep, x_s: np.ndarray, N: int, *, max_rows: int = 1 << 21, dtype=np.float64) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(first_state, Y)`` blocks covering all ``L^N`` outputs in index order.
 
     Parameters

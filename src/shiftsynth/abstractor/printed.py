@@ -102,9 +102,7 @@ def theorem1(ctx, N: int, eps_req) -> tuple:
         for eta_label, eta in _eta_readings(ctx, pc):
 
             def eps_at(n, L=L, eta=eta):
-                return eps_lyapunov_route(
-                    lmin=pc.al, e1=e1, rho_step=rho, L=L, mismatch=math.sqrt(pc.h((n + 1) * pc.tau)) + eta(n)
-                )
+                return eps_lyapunov_route(lmin=pc.al, e1=e1, rho_step=rho, L=L, mismatch=math.sqrt(pc.h((n + 1) * pc.tau)) + eta(n))
 
             Nmin = None if eps_req is None else smallest_N(eps_at, eps_req, ctx.params.max_N)
             terms = {"hat_gamma": L, "eta": eta(N), "h_xs((N+1)tau)": pc.h((N + 1) * pc.tau), "alpha_low(eps^2)/eps^2": pc.al}
@@ -198,11 +196,7 @@ def corollary2(ctx, N: int, eps_req) -> tuple:
     pc = constants(ctx)
     b = pc.beta_coef() * math.exp(-pc.kappa * pc.tau)
     if b >= 1:
-        return (
-            Reading(
-                False, None, None, None, f"beta(eps, tau) = {b:.4g} eps > eps", {"beta(eps,tau)/eps": b}, "printed constants"
-            ),
-        )
+        return (Reading(False, None, None, None, f"beta(eps, tau) = {b:.4g} eps > eps", {"beta(eps,tau)/eps": b}, "printed constants"),)
 
     def eps_at(n):
         return pc.eta_lemma1(n) / (1 - b)

@@ -130,9 +130,7 @@ def _n_brownian(diffusion: Diffusion) -> int:
     return 0
 
 
-def monte_carlo_outputs(
-    system: System, inputs: Inputs, x_s, N: int, tau: float, *, samples: int, substeps: int, seed: int
-) -> np.ndarray:
+def monte_carlo_outputs(system: System, inputs: Inputs, x_s, N: int, tau: float, *, samples: int, substeps: int, seed: int) -> np.ndarray:
     """Sample every random output by Euler-Maruyama through the prefix tree.
 
     Parameters
@@ -182,10 +180,7 @@ def _grid(region, r: float):
 
     if not isinstance(region, BoxSet) or not (np.all(np.isfinite(region.lo)) and np.all(np.isfinite(region.hi))):
         raise UnsupportedError("Monte Carlo labels need a bounded box proposition (the sample-count theorem assumes a compact A)")
-    axes = [
-        np.arange(lo + r / 2, hi + r / 2, r).clip(max=hi) if hi > lo else np.array([lo])
-        for lo, hi in zip(region.lo, region.hi, strict=True)
-    ]
+    axes = [np.arange(lo + r / 2, hi + r / 2, r).clip(max=hi) if hi > lo else np.array([lo]) for lo, hi in zip(region.lo, region.hi, strict=True)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
     return grid
 

@@ -86,9 +86,7 @@ def _theorem1(ctx: Context, N: int, eps_req) -> TheoremResult:
     rho = kf.rho_step(ctx.mu, tau)
     printed_readings = printed.theorem1(ctx, N, eps_req)
     if kf.L_D is None:
-        r = Reading(
-            False, None, None, reason="needs [abstraction].domain D: hat_gamma of a quadratic V exists only on a compact set"
-        )
+        r = Reading(False, None, None, reason="needs [abstraction].domain D: hat_gamma of a quadratic V exists only on a compact set")
         return TheoremResult("theorem1", title, "noise-free", rel, r, printed_readings)
 
     def eps_at(n, h=None):
@@ -99,8 +97,7 @@ def _theorem1(ctx: Context, N: int, eps_req) -> TheoremResult:
 
     eps = eps_at(N)
     floor = min(
-        eps_lyapunov_route(lmin=kf.lmin, e1=e1, rho_step=rho, L=kf.L_D, mismatch=math.sqrt(ctx.h1_lower(n)))
-        for n in range(1, ctx.params.max_N + 1)
+        eps_lyapunov_route(lmin=kf.lmin, e1=e1, rho_step=rho, L=kf.L_D, mismatch=math.sqrt(ctx.h1_lower(n))) for n in range(1, ctx.params.max_N + 1)
     )
     terms = {"lmin": kf.lmin, "kappa": kf.kappa, "e1": e1, "rho_step": rho, "L_D": kf.L_D, "eta": ctx.eta(N), "h": ctx.h1(N)}
     reason = "hat_gamma holds on D only; stochastic states can leave D, so the bound is conditional on staying in D"
@@ -111,9 +108,7 @@ def _theorem1(ctx: Context, N: int, eps_req) -> TheoremResult:
         else:
             Nmin = smallest_N(eps_at, eps_req, ctx.params.max_N)
     applicable = math.isfinite(eps) and (eps_req is None or Nmin is not None)
-    return TheoremResult(
-        "theorem1", title, "noise-free", rel, Reading(applicable, Nmin, _finite(eps), floor, reason, terms), printed_readings
-    )
+    return TheoremResult("theorem1", title, "noise-free", rel, Reading(applicable, Nmin, _finite(eps), floor, reason, terms), printed_readings)
 
 
 def _theorem2(ctx: Context, N: int, eps_req) -> TheoremResult:
@@ -127,9 +122,7 @@ def _theorem2(ctx: Context, N: int, eps_req) -> TheoremResult:
     if b >= 1:
         e = eps_req if eps_req is not None else 1.0
         reason = f"(beta(eps^2, tau))^(1/2) = {math.sqrt(b) * e:.4g} > eps = {e:g} for every eps: beta(r, tau) = {b:.4g} r"
-        return TheoremResult(
-            "theorem2", title, "noise-free", rel, Reading(False, None, None, None, reason, terms), printed_readings
-        )
+        return TheoremResult("theorem2", title, "noise-free", rel, Reading(False, None, None, None, reason, terms), printed_readings)
 
     def eps_at(n):
         h = ctx.h1(n)
@@ -141,9 +134,7 @@ def _theorem2(ctx: Context, N: int, eps_req) -> TheoremResult:
     reason = "" if eps_req is None or floor <= eps_req else f"eps = {eps_req:g} is not certifiable by any N: floor {floor:.4g}"
     terms.update(eta=ctx.eta(N), h=ctx.h1(N))
     applicable = math.isfinite(eps) and (eps_req is None or Nmin is not None)
-    return TheoremResult(
-        "theorem2", title, "noise-free", rel, Reading(applicable, Nmin, _finite(eps), floor, reason, terms), printed_readings
-    )
+    return TheoremResult("theorem2", title, "noise-free", rel, Reading(applicable, Nmin, _finite(eps), floor, reason, terms), printed_readings)
 
 
 def _eta_hat(ctx: Context, N: int, P=None) -> tuple[float, float]:
@@ -178,9 +169,7 @@ def _theorem3(ctx: Context, N: int, eps_req) -> TheoremResult:
     terms = {"eta_hat": _eta_hat(ctx, N)[0], "L_D": kf.L_D, "e1": e1}
     reason = "hat_gamma holds on D only; random outputs leave D with positive probability"
     applicable = eps_req is None or Nmin is not None
-    return TheoremResult(
-        "theorem3", title, "probabilistic", rel, Reading(applicable, Nmin, eps, 0.0, reason, terms), printed_readings
-    )
+    return TheoremResult("theorem3", title, "probabilistic", rel, Reading(applicable, Nmin, eps, 0.0, reason, terms), printed_readings)
 
 
 def _theorem4(ctx: Context, N: int, eps_req) -> TheoremResult:
@@ -193,9 +182,7 @@ def _theorem4(ctx: Context, N: int, eps_req) -> TheoremResult:
     if b >= 1:
         e = eps_req if eps_req is not None else 1.0
         reason = f"(beta(eps^2, tau))^(1/2) = {math.sqrt(b) * e:.4g} > eps = {e:g} for every eps"
-        return TheoremResult(
-            "theorem4", title, "probabilistic", rel, Reading(False, None, None, None, reason, terms), printed_readings
-        )
+        return TheoremResult("theorem4", title, "probabilistic", rel, Reading(False, None, None, None, reason, terms), printed_readings)
     gamma = ctx.kf_slack.gamma(ctx.mu)
 
     def eps_at(n):
@@ -217,14 +204,10 @@ def _exact_moment_q(ctx: Context, N: int, eps_req) -> TheoremResult:
     rel = "E[(x - H_q(x_q))^T P (x - H_q(x_q))] <= c*  (exact second moments, probabilistic outputs)"
     title = "exact-moment condition, probabilistic outputs (linear systems)"
     if not ctx.linear:
-        return TheoremResult(
-            "exact_moment_q", title, "probabilistic", rel, Reading(False, None, None, reason="needs a linear system")
-        )
+        return TheoremResult("exact_moment_q", title, "probabilistic", rel, Reading(False, None, None, reason="needs a linear system"))
     a = contraction_a(ctx.onestep.affine, ctx.noise, ctx.P_moment)
     if a >= 1:
-        return TheoremResult(
-            "exact_moment_q", title, "probabilistic", rel, Reading(False, None, None, reason=f"a = {a:.6g} >= 1")
-        )
+        return TheoremResult("exact_moment_q", title, "probabilistic", rel, Reading(False, None, None, reason=f"a = {a:.6g} >= 1"))
 
     lmin_m = float(np.linalg.eigvalsh(ctx.P_moment)[0])
 
@@ -236,9 +219,7 @@ def _exact_moment_q(ctx: Context, N: int, eps_req) -> TheoremResult:
     Nmin = None if eps_req is None else smallest_N(eps_at, eps_req, ctx.params.max_N)
     terms = {"a": a, "eta_hat_P": _eta_hat(ctx, N, ctx.P_moment)[1]}
     reason = "sqrt(c') <= sqrt(a c) + eta_hat_P (Minkowski in L2 with the P-norm)"
-    return TheoremResult(
-        "exact_moment_q", title, "probabilistic", rel, Reading(eps_req is None or Nmin is not None, Nmin, eps, 0.0, reason, terms)
-    )
+    return TheoremResult("exact_moment_q", title, "probabilistic", rel, Reading(eps_req is None or Nmin is not None, Nmin, eps, 0.0, reason, terms))
 
 
 def _corollary1(ctx: Context, N: int, eps_req) -> TheoremResult:
@@ -282,9 +263,7 @@ def _corollary2(ctx: Context, N: int, eps_req) -> TheoremResult:
     printed_readings = printed.corollary2(ctx, N, eps_req)
     if b1 >= 1:
         reason = f"beta(eps, tau) = {b1:.4g} eps > eps for every eps"
-        return TheoremResult(
-            "corollary2", title, "noise-free", rel, Reading(False, None, None, None, reason, terms), printed_readings
-        )
+        return TheoremResult("corollary2", title, "noise-free", rel, Reading(False, None, None, None, reason, terms), printed_readings)
     gamma1 = 0.0
     if ctx.mu > 0 and isinstance(ctx.system.drift, LinearDrift):
         B = ctx.system.drift.B

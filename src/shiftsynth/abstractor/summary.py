@@ -73,9 +73,7 @@ def _eta(ctx, N: int) -> dict:
         "lemma1_as_printed": _f(pc.eta_lemma1(N)),
         "P_norm": _f(ctx.eta_P(N)),
         "source": np.asarray(ctx.x_s).tolist(),
-        "source_origin": "optimal (Remark: argmin_x max_u V(xibar_{x u}(tau), x))"
-        if isinstance(ctx.params.source, str)
-        else "given",
+        "source_origin": "optimal (Remark: argmin_x max_u V(xibar_{x u}(tau), x))" if isinstance(ctx.params.source, str) else "given",
     }
 
 
@@ -129,9 +127,7 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
         return {**out, "covered": None, "reason": "outputs not enumerated (over budget); see `shiftsynth abstract`"}
     kf = ctx.kf
     eps_req = ctx.params.epsilon
-    out.update(
-        nearest_distance=op.nearest, nearest_state=op.nearest_state, nearest_P=op.nearest_P, nearest_P_state=op.nearest_P_state
-    )
+    out.update(nearest_distance=op.nearest, nearest_state=op.nearest_state, nearest_P=op.nearest_P, nearest_P_state=op.nearest_P_state)
     cert = theorems[in_use].sound.epsilon if in_use else None
     certified = cert is not None and (eps_req is None or cert <= eps_req)
     eps = eps_req if (certified and eps_req is not None) else cert
@@ -173,9 +169,7 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
             reason=f"nearest output {op.nearest:.4g} {'<=' if ok else '>'} eps = {eps:.4g} (Theorem 6)",
         )
     else:
-        out.update(
-            covered=None, reason="probabilistic-output relations are checked against the moments of H_q in `shiftsynth abstract`"
-        )
+        out.update(covered=None, reason="probabilistic-output relations are checked against the moments of H_q in `shiftsynth abstract`")
     del radius_sound
     return out
 

@@ -96,9 +96,7 @@ def prepare(path: str, args=None, *, budget: int | None = None) -> Prepared:
         spec = with_overrides(spec, args)
     a = spec.abstraction
     if a.N is None and a.epsilon is None:
-        raise SpecError(
-            "give [abstraction].N or [abstraction].epsilon", path=spec.path, line=spec.lines.get("abstraction"), key="abstraction"
-        )
+        raise SpecError("give [abstraction].N or [abstraction].epsilon", path=spec.path, line=spec.lines.get("abstraction"), key="abstraction")
     if spec.system.drift is None:
         raise UnsupportedError("the system has no dynamics")
     cert = certify(spec)

@@ -116,11 +116,7 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
         else:
             out["epsilon_from_x0"] = max(d_near, rel.get("epsilon_certified") or eps_rel)
     if not certified:
-        why = (
-            f"the relation certifies eps = {eps_rel}, not the requested {eps_req}"
-            if eps_rel is not None
-            else "no certified relation"
-        )
+        why = f"the relation certifies eps = {eps_rel}, not the requested {eps_req}" if eps_rel is not None else "no certified relation"
     elif related.any():
         why = "x0 is related only to losing abstract states"
     else:

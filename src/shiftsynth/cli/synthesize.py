@@ -99,9 +99,7 @@ def _print(doc: dict) -> None:
     word = "REALIZABLE" if doc["realizable"] else "NOT realizable"
     c.print(f"[bold]shiftsynth synthesize[/bold] {doc['spec']}: {word}")
     aut = doc["automaton"]
-    c.print(
-        f"automaton: {aut['kind']}, {aut['n_states']} states ({doc['automaton_states_kept']} reachable), acceptance {aut['acceptance']}"
-    )
+    c.print(f"automaton: {aut['kind']}, {aut['n_states']} states ({doc['automaton_states_kept']} reachable), acceptance {aut['acceptance']}")
     c.print(
         f"arena: {doc['arena_states']:,} product states (implicit); winning {doc['winning_states']:,}; "
         f"abstract states winning from the initial automaton state: {doc['initial_winning_states']:,} of {doc['abstract_states']:,}"
@@ -115,9 +113,7 @@ def _print(doc: dict) -> None:
     if "preference" in doc:
         p = doc["preference"]
         ach = "-" if p["achieved"] is None else f"{p['achieved']:.4g}"
-        c.print(
-            f"preferred input {p['proposition']!r}: long-run frequency {ach}, upper bound {p['upper_bound']:.4g}; {p['explanation']}"
-        )
+        c.print(f"preferred input {p['proposition']!r}: long-run frequency {ach}, upper bound {p['upper_bound']:.4g}; {p['explanation']}")
     t = Table(title="stages")
     t.add_column("stage")
     t.add_column("seconds", justify="right")

@@ -85,13 +85,9 @@ class Abstraction:
     def __post_init__(self) -> None:
         dt = label_dtype(len(self.prop_names))
         if np.shape(self.state_labels) != (self.shift.n_states,):
-            raise ShapeError(
-                f"Abstraction: state_labels has shape {np.shape(self.state_labels)}; expected ({self.shift.n_states},)"
-            )
+            raise ShapeError(f"Abstraction: state_labels has shape {np.shape(self.state_labels)}; expected ({self.shift.n_states},)")
         if np.shape(self.letter_labels) != (self.shift.n_letters,):
-            raise ShapeError(
-                f"Abstraction: letter_labels has shape {np.shape(self.letter_labels)}; expected ({self.shift.n_letters},)"
-            )
+            raise ShapeError(f"Abstraction: letter_labels has shape {np.shape(self.letter_labels)}; expected ({self.shift.n_letters},)")
         freeze_fields(self, ("state_labels", "letter_labels"), dt)
         freeze_fields(self, ("x_s",), float)
         if not self.output_props:

@@ -205,8 +205,7 @@ class DeterministicAutomaton:
             if leak.any():
                 q, a = (int(v) for v in np.argwhere(leak)[0])
                 raise ShapeError(
-                    f"{cls}: rejecting state {q} moves to non-rejecting state {int(self.delta[q, a])} on letter {a}; "
-                    "safety sinks must be absorbing"
+                    f"{cls}: rejecting state {q} moves to non-rejecting state {int(self.delta[q, a])} on letter {a}; safety sinks must be absorbing"
                 )
 
     # -- sizes -----------------------------------------------------------------

@@ -153,9 +153,7 @@ class Strategy:
     def __post_init__(self) -> None:
         n_x = self.L**self.N
         if self.ell.shape != (n_x,) or self.win.shape[1] != (n_x + 63) // 64:
-            raise ShapeError(
-                f"Strategy: ell has shape {self.ell.shape} and win {self.win.shape}; expected ({n_x},) and (*, {(n_x + 63) // 64})"
-            )
+            raise ShapeError(f"Strategy: ell has shape {self.ell.shape} and win {self.win.shape}; expected ({n_x},) and (*, {(n_x + 63) // 64})")
         freeze_fields(self, ("ell", "succ", "marks", "win", "layers", "moves", "weight", "value"))
 
     @property
@@ -276,9 +274,7 @@ class Strategy:
             when ``(initial_q, x0)`` is not winning.
         """
         if self.E > 1:
-            raise ShapeError(
-                "Strategy.schedule: with adversarial modes the input depends on the observed disturbance; use choose()"
-            )
+            raise ShapeError("Strategy.schedule: with adversarial modes the input depends on the observed disturbance; use choose()")
         q, x, mem = self.initial_q, int(x0), (0, 0)
         if not self.winning(q, x):
             raise ShapeError(f"Strategy.schedule: product state ({q}, {x0}) is not winning")

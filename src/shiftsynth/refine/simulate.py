@@ -416,10 +416,7 @@ def _set_stats(name: str, acc: SetAccumulator, runs: int, inter: bool) -> SetSta
 
 def _set_candidates(sets: dict, reference: np.ndarray, pilot: np.ndarray) -> dict:
     """Candidate points per set and sampling instant, shape (K + 1, c, n) each."""
-    return {
-        name: np.stack([_candidates(region, reference[k], pilot[k]) for k in range(len(reference))])
-        for name, region in sets.items()
-    }
+    return {name: np.stack([_candidates(region, reference[k], pilot[k]) for k in range(len(reference))]) for name, region in sets.items()}
 
 
 def _accumulators(system, inputs, scheme, x0, letters, tau, substeps, sets, runs, pilot_gen, inter) -> dict:

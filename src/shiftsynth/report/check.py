@@ -38,11 +38,7 @@ def verdict(a: Analysis) -> tuple[bool, str]:
         return True, f"certified: eps = {_g(eps)} at N = {a.N} by {a.theorems[a.in_use].title}"
     if eps is not None and eps <= eps_req:
         return True, f"certified: eps = {_g(eps)} <= {eps_req:g} at N = {a.N} by {a.theorems[a.in_use].title}"
-    floors = [
-        t.sound.floor
-        for t in a.theorems.values()
-        if t.sound.floor is not None and t.abstraction == a.theorems[a.in_use].abstraction
-    ]
+    floors = [t.sound.floor for t in a.theorems.values() if t.sound.floor is not None and t.abstraction == a.theorems[a.in_use].abstraction]
     line = f"NOT certified: eps = {eps_req:g} is not met at N = {a.N}; the smallest sound eps here is {_g(eps)} ({a.theorems[a.in_use].title})"
     if floors and min(floors) > eps_req:
         line += f"; no N can certify it (noise floor >= {_g(min(floors))})"
@@ -118,9 +114,7 @@ def print_analysis(a: Analysis, spec_path: str, console: Console | None = None) 
     t.add_column("as printed", justify="right")
     eta, kf, noise = d["eta"], d["kfunctions"], d["noise"]
     t.add_row("alpha_low(r)", kf["sound"]["alpha_low"], kf["as_printed"]["alpha_low"])
-    t.add_row(
-        "alpha_up(r)", kf["sound"]["alpha_up"], kf["as_printed"]["alpha_up"] + f"  (too small by {kf['alpha_up_ratio']:.3g}x)"
-    )
+    t.add_row("alpha_up(r)", kf["sound"]["alpha_up"], kf["as_printed"]["alpha_up"] + f"  (too small by {kf['alpha_up_ratio']:.3g}x)")
     t.add_row("beta(r, s)", kf["sound"]["beta"], kf["as_printed"]["beta"])
     t.add_row("hat_gamma(r)", str(kf["sound"]["hat_gamma"]), kf["as_printed"]["hat_gamma"])
     t.add_row("eta (exact)", _g(eta["exact"]), "")

@@ -157,9 +157,7 @@ def synthesize(
     strategy = _strategy(arena, aut, aut.kind, win_p, layers, moves, weight, value, 0)
     preference = schedule = None
     if prefer is not None:
-        strategy, preference, schedule = _best_patience(
-            arena, aut, strategy, weight, bound, best_h, initial_state, initial_win, prefer_name
-        )
+        strategy, preference, schedule = _best_patience(arena, aut, strategy, weight, bound, best_h, initial_state, initial_win, prefer_name)
     elif initial_state is not None and initial_win[initial_state] and arena.E == 1:
         schedule = strategy.schedule(initial_state)
     info["seconds"]["strategy"] = time.perf_counter() - t1
@@ -170,11 +168,7 @@ def synthesize(
 def _best_patience(arena, aut, strategy, weight, bound, best_h, x0, initial_win, name):
     """Try patiences and short periodic words; return (strategy, Preference, Schedule)."""
     if arena.E > 1 or x0 is None or not initial_win[x0]:
-        why = (
-            "the schedule depends on the environment's moves"
-            if arena.E > 1
-            else "no winning initial state to build a schedule from"
-        )
+        why = "the schedule depends on the environment's moves" if arena.E > 1 else "no winning initial state to build a schedule from"
         return strategy, Preference(name, None, bound, best_h, 0, why), None
     tried = []
     best = (-1.0, 0, strategy, None)
@@ -198,10 +192,7 @@ def _best_patience(arena, aut, strategy, weight, bound, best_h, x0, initial_win,
     if freq >= bound - 1e-9:
         why = f"{how} attains the upper bound: it is optimal"
     elif aut.kind in ("buchi", "generalized-buchi"):
-        why = (
-            f"acceptance forces detours: the best cycle inside the winning region allows at most {bound:.4g}; "
-            f"{how} reaches {freq:.4g}"
-        )
+        why = f"acceptance forces detours: the best cycle inside the winning region allows at most {bound:.4g}; {how} reaches {freq:.4g}"
     else:
         why = f"{how} reaches {freq:.4g}; the bound {bound:.4g} may not be attainable from this initial state"
     return st, Preference(name, freq, bound, best_h, P, why, tuple(tried)), sched

@@ -198,9 +198,7 @@ class _Explorer:
             i = self.ids[s] = len(self.states)
             self.states.append(s)
             if len(self.states) * self.L > MAX_TRANSITIONS:
-                raise UnsupportedError(
-                    f"an automaton part would exceed {MAX_TRANSITIONS} transitions ({len(self.states)} states x {self.L} letters)"
-                )
+                raise UnsupportedError(f"an automaton part would exceed {MAX_TRANSITIONS} transitions ({len(self.states)} states x {self.L} letters)")
         return i
 
     def run(self, start, support, step) -> None:
@@ -300,9 +298,7 @@ def build_product(fac: Factory, prog: Progression, tree: tuple):
             ids[key] = len(states)
             states.append(key)
             if len(states) * L > MAX_TRANSITIONS:
-                raise UnsupportedError(
-                    f"the automaton would exceed {MAX_TRANSITIONS} transitions ({len(states)} states x {L} letters)"
-                )
+                raise UnsupportedError(f"the automaton would exceed {MAX_TRANSITIONS} transitions ({len(states)} states x {L} letters)")
         return ids[key]
 
     node(tuple(0 for _ in parts))

@@ -108,9 +108,7 @@ def parse_expression(text: str, *, n: int, m: int = 0, d: int = 0, constants=Non
         tree = _parser().parse(text)
     except UnexpectedInput as err:
         caret = " " * (err.column - 1) + "^"
-        raise SpecSyntaxError(
-            f"expression does not parse: {text!r}", column=err.column, context=f"    {text}\n    {caret}"
-        ) from None
+        raise SpecSyntaxError(f"expression does not parse: {text!r}", column=err.column, context=f"    {text}\n    {caret}") from None
     try:
         return _ToExpr({"x": n, "u": m, "w": d}, dict(constants or {})).transform(tree)
     except VisitError as err:

@@ -276,9 +276,7 @@ def _edges(tk: _Tokens, h: dict, states: dict, n: int, L: int):
             )
         for i, (lab, t, marks, eline) in enumerate(edges):
             if not 0 <= t < n or not 0 <= q < n:
-                raise SpecSyntaxError(
-                    f"HOA syntax error: state {max(q, t)} is out of range (States: {n})", path=tk.path, line=eline
-                )
+                raise SpecSyntaxError(f"HOA syntax error: state {max(q, t)} is out of range (States: {n})", path=tk.path, line=eline)
             if implicit:
                 sel = np.array([i])
             else:

@@ -209,9 +209,7 @@ def _read_inputs(r: Reader, system: System) -> Inputs:
         names, values, mu, boxes = _read_boxes(r, system)
     dup = set(names) & set(adv_names)
     if dup:
-        raise r.error(
-            "inputs.adversarial.modes", f"mode names must be distinct from controlled modes; {sorted(dup)[0]!r} is both"
-        )
+        raise r.error("inputs.adversarial.modes", f"mode names must be distinct from controlled modes; {sorted(dup)[0]!r} is both")
     return Inputs(names, values, mu, boxes, adv_names, adv_values)
 
 
@@ -227,9 +225,7 @@ def _read_modes(r: Reader, system: System):
     if any(tables):
         if not all(tables):
             k = names[tables.index(False)]
-            raise r.error(
-                f"inputs.modes.{k}", "mix of vector and table modes; switched systems give every mode as a table {A, c}"
-            )
+            raise r.error(f"inputs.modes.{k}", "mix of vector and table modes; switched systems give every mode as a table {A, c}")
         return names, np.zeros((len(names), 0))  # dynamics attached by _attach_switched
     m = system.drift.B.shape[1] if isinstance(system.drift, LinearDrift) else None
     if system.drift is None:
@@ -251,9 +247,7 @@ def _read_boxes(r: Reader, system: System):
     mu = r.number("inputs.quantization", positive=True)
     span = float(np.min(boxes[..., 1] - boxes[..., 0]))
     if span > 0 and mu > span:
-        raise r.error(
-            "inputs.quantization", f"mu = {mu!r} exceeds the span {span!r} of the input set (the paper needs mu <= span(U))"
-        )
+        raise r.error("inputs.quantization", f"mu = {mu!r} exceeds the span {span!r} of the input set (the paper needs mu <= span(U))")
     points = []
     for box in boxes:
         axes = [np.arange(np.ceil(lo / mu - 1e-9), np.floor(hi / mu + 1e-9) + 1) * mu for lo, hi in box]
@@ -280,20 +274,12 @@ def _attach_switched(r: Reader, system: System, inputs: Inputs) -> System:
                 exprs.append(parse_expression(text, n=system.n, m=m, d=d, constants=consts))
             except SpecError as err:
                 raise err.located(path=r.path, line=r.line_of("system.drift"), key=f"system.drift[{i}]") from None
-        return System(
-            system.name, system.time, system.time_unit, system.n, NonlinearDrift(tuple(exprs), drift.texts), system.diffusion
-        )
+        return System(system.name, system.time, system.time_unit, system.n, NonlinearDrift(tuple(exprs), drift.texts), system.diffusion)
     if drift is not None:
         if inputs.adversarial_values is not None and drift.D is None:
             raise r.error("system.D", "required with adversarial modes: how the disturbance enters (n x d)")
-        if (
-            drift.D is not None
-            and inputs.adversarial_values is not None
-            and drift.D.shape[1] != inputs.adversarial_values.shape[1]
-        ):
-            raise r.error(
-                "system.D", f"has {drift.D.shape[1]} columns; adversarial modes have {inputs.adversarial_values.shape[1]} entries"
-            )
+        if drift.D is not None and inputs.adversarial_values is not None and drift.D.shape[1] != inputs.adversarial_values.shape[1]:
+            raise r.error("system.D", f"has {drift.D.shape[1]} columns; adversarial modes have {inputs.adversarial_values.shape[1]} entries")
         return system
     modes = r.raw("inputs.modes")
     A_list, c_list, n = [], [], None
@@ -330,9 +316,7 @@ def _read_certificate(r: Reader, n: int) -> CertificateSpec:
     if P is not None:
         if not np.allclose(P, P.T, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(P).max())):
             i, j = np.unravel_index(np.argmax(np.abs(P - P.T)), P.shape)
-            raise r.error(
-                "certificate.P", f"must be symmetric; P[{i}][{j}] = {float(P[i, j])!r} but P[{j}][{i}] = {float(P[j, i])!r}"
-            )
+            raise r.error("certificate.P", f"must be symmetric; P[{i}][{j}] = {float(P[i, j])!r} but P[{j}][{i}] = {float(P[j, i])!r}")
         P = (P + P.T) / 2
     kappa = r.number("certificate.kappa", None, positive=True)
     objective = r.string("certificate.objective", "rate", ("rate", "eps"))

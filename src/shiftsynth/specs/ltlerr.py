@@ -122,12 +122,7 @@ def _hint(text: str, pos: int, err: UnexpectedInput, expected: set[str]) -> str 
     for pattern, hint in _TEXT_HINTS:
         if re.compile(pattern).match(text, pos):
             return hint
-    if (
-        isinstance(err, UnexpectedToken)
-        and tok is not None
-        and tok.type == "RPAR"
-        and text[: pos + 1].count(")") > text[:pos].count("(")
-    ):
+    if isinstance(err, UnexpectedToken) and tok is not None and tok.type == "RPAR" and text[: pos + 1].count(")") > text[:pos].count("("):
         return "this ')' has no matching '('"
     if isinstance(err, UnexpectedToken) and tok is not None and tok.type == "$END":
         if not text.strip():

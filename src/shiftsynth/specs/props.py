@@ -61,9 +61,7 @@ def read_propositions(r: Reader, n: int, inputs: Inputs) -> tuple[Proposition, .
                 SpecNameError,
             )
         if name in visiting:
-            raise r.error(
-                f"propositions.{name}", "propositions refer to each other in a cycle: " + " -> ".join([*visiting, name])
-            )
+            raise r.error(f"propositions.{name}", "propositions refer to each other in a cycle: " + " -> ".join([*visiting, name]))
         visiting.append(name)
         resolved[name] = _read_one(r, name, table[name], n, inputs, resolve)
         visiting.pop()

@@ -28,9 +28,7 @@ from shiftsynth.specs.progress import Progression
 __all__ = ["translate"]
 
 
-def translate(
-    formula: Formula | str, props: Iterable[str], *, deterministic: bool = True
-) -> DeterministicAutomaton | NondeterministicBuchi:
+def translate(formula: Formula | str, props: Iterable[str], *, deterministic: bool = True) -> DeterministicAutomaton | NondeterministicBuchi:
     """Translate an LTL formula into an automaton over the valuations of ``props``.
 
     Parameters
