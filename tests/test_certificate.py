@@ -124,7 +124,7 @@ def test_verify_rate_matches_generalised_eigenvalue():
     X = rng.normal(size=(4, 4))
     P = X @ X.T + 4 * np.eye(4)
     sys_ = _system(A)
-    ((label, rate),) = verify_rate(P, drift_matrices(sys_, _inputs()), sys_, 0.1)
+    ((_label, rate),) = verify_rate(P, drift_matrices(sys_, _inputs()), sys_, 0.1)
     # rate = -max eig of P^-1/2 (A^T P + P A) P^-1/2, up to the floating-point allowance
     L = np.linalg.cholesky(P)
     Li = np.linalg.inv(L)

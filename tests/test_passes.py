@@ -66,7 +66,7 @@ CASES = [(s, sw, dt, nz) for s in range(4) for sw in (False, True) for dt in (Fa
 
 @pytest.mark.parametrize("seed,switched,discrete,noise", CASES)
 def test_outputs_equal_direct_simulation(seed, switched, discrete, noise):
-    system, inputs, P, x_s, _ = _random_case(seed, switched, discrete, noise)
+    system, inputs, _P, x_s, _ = _random_case(seed, switched, discrete, noise)
     os_ = one_step(system, inputs, 0.3)
     N = 4
     ref = _brute_outputs(os_, x_s, N)

@@ -12,8 +12,8 @@ from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.core.automaton import DeterministicAutomaton
 from shiftsynth.core.shift import ShiftSystem
 from shiftsynth.solvers.explicit import explicit_from_product
-from shiftsynth.solvers.synthesis import solve_product, synthesize
 from shiftsynth.solvers.product import ShiftProductArena
+from shiftsynth.solvers.synthesis import solve_product, synthesize
 from shiftsynth.solvers.zielonka import zielonka
 
 

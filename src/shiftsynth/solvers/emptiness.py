@@ -17,6 +17,7 @@ check; here by Tarjan's SCCs as implemented in scipy).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,7 +98,7 @@ def _path(indptr, indices, letters_by_edge, start_nodes, goal, allowed=None):
         keep = np.concatenate([allowed[indices], np.ones(len(start_nodes), bool)])
         ix = np.where(keep, ix, n)  # disallowed edges lead to the virtual source (never useful)
     G = sp.csr_array((np.ones(len(ix)), ix, ip), shape=(n + 1, n + 1))
-    order, pred = breadth_first_order(G, n, directed=True, return_predecessors=True)
+    _order, pred = breadth_first_order(G, n, directed=True, return_predecessors=True)
     if pred[goal] < 0 and goal != n:
         return None
     nodes = [goal]
@@ -105,7 +106,7 @@ def _path(indptr, indices, letters_by_edge, start_nodes, goal, allowed=None):
         nodes.append(int(pred[nodes[-1]]))
     nodes.reverse()  # n, start, ..., goal
     out = []
-    for u, v in zip(nodes[1:-1], nodes[2:], strict=True):
+    for u, v in itertools.pairwise(nodes[1:]):
         row = slice(ip[u], ip[u + 1])
         k = int(np.flatnonzero(ix[row] == v)[0])
         out.append(int(lt[row][k]))
@@ -153,7 +154,7 @@ def nba_emptiness(ab: Abstraction, nba) -> LassoResult:
     winning = np.zeros(n_x, bool)
     for p in init_p:
         winning |= reach[p * n_x : (p + 1) * n_x]
-    info = {"product_states": int(n), "product_edges": int(len(src)), "components": int(n_comp)}
+    info = {"product_states": int(n), "product_edges": len(src), "components": int(n_comp)}
     if not winning.any():
         return LassoResult(False, None, None, winning, info)
     # lasso: an accepting internal edge u -> v of a good component, a path from an initial node to u,
