@@ -264,3 +264,63 @@ def test_nba_lasso_satisfies_formula(seed):
         x = (x % (L ** (N - 1))) * L + int(a)
         word.append(int(ab.state_labels[x] | ab.letter_labels[a]))
     assert holds(f, word[: p + N] + word[p + N : p + N + c], p + N, props)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_reachability_and_reach_avoid_on_both_arenas(seed):
+    from shiftsynth.solvers.fixpoints import reach_avoid, reachability
+
+    rng = np.random.default_rng(6000 + seed)
+    ab = _random_abstraction(rng, E=1 + seed % 2, L=2 * (1 + seed % 2))
+    aut = _random_automaton(rng, ab.prop_names, "buchi")
+    arena = ShiftProductArena(ab, aut)
+    ex = explicit_from_product(arena)
+    target = rng.random((arena.n_q, arena.n_x)) < 0.1
+    avoid = rng.random((arena.n_q, arena.n_x)) < 0.2
+    for player in ("controller", "environment"):
+        a = arena.to_bool(reachability(arena, arena.from_bool(target), player=player).win)
+        b = ex.to_bool(reachability(ex, ex.from_bool(target), player=player).win)
+        np.testing.assert_array_equal(a, b)
+        a = arena.to_bool(reach_avoid(arena, arena.from_bool(target), arena.from_bool(avoid), player=player).win)
+        b = ex.to_bool(reach_avoid(ex, ex.from_bool(target), ex.from_bool(avoid), player=player).win)
+        np.testing.assert_array_equal(a, b)
+    # controller reachability: exactly the states with a path to the target (one player, E = 1)
+    if arena.E == 1:
+        g = nx.DiGraph()
+        for s, t, *_ in _edges(arena):
+            g.add_edge(s, t)
+        ref = np.zeros_like(target)
+        for v in zip(*np.nonzero(target), strict=True):
+            ref[v] = True
+            for u in nx.ancestors(g, v):
+                ref[u] = True
+        np.testing.assert_array_equal(arena.to_bool(reachability(arena, arena.from_bool(target)).win), ref)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_preferred_schedules_are_accepted_and_below_bound(seed):
+    """With a preferred input, the chosen schedule (strategy or improved lasso) is accepted and within the bound."""
+    rng = np.random.default_rng(7000 + seed)
+    kind = KINDS[seed % len(KINDS)]
+    ab = _random_abstraction(rng)
+    aut = _random_automaton(rng, ab.prop_names, kind)
+    first = synthesize(ab, aut)
+    if not first.realizable:
+        pytest.skip("unrealizable instance")
+    x0 = int(np.flatnonzero(first.initial_win)[0])
+    prefer = rng.random(ab.shift.n_controlled) < 0.5
+    prefer[0] = True
+    sol = synthesize(ab, aut, prefer=prefer, prefer_name="p", initial_state=x0)
+    sched = sol.schedule
+    L, N = ab.n_letters, ab.shift.N
+    p, c = len(sched.prefix), len(sched.period)
+    x, word = x0, []
+    from shiftsynth.solvers.product import automaton_letters
+
+    ell = automaton_letters(ab, aut.prop_names)
+    for a in sched.letters(p + N + c):
+        x = (x % (L ** (N - 1))) * L + int(a)
+        word.append(int(ell[x]))
+    assert aut.accepts_lasso(word[: p + N], word[p + N :])
+    assert sol.preference.achieved <= sol.preference.upper_bound + 1e-9
+    assert sol.preference.achieved == pytest.approx(sched.frequency(prefer[np.arange(L)]))

@@ -33,13 +33,24 @@ class Synthesized:
 
 
 def automaton_for(spec, *, formula: str | None = None):
-    """Translate the spec's formula (or ``formula``) over its propositions to a deterministic automaton."""
+    """Translate the spec's formula (or ``formula``) over its propositions.
+
+    A deterministic automaton when the formula is in the deterministic fragment;
+    otherwise, without adversarial modes, a nondeterministic Büchi automaton
+    (the controller alone resolves its choices); with adversarial modes the
+    translator's refusal (naming the construct) stands.
+    """
     from shiftsynth.specs import translate
 
     text = formula if formula is not None else (spec.specification.formula if spec.specification else None)
     if text is None:
         raise SpecError("the spec has no [specification] formula", path=spec.path)
-    return translate(text, spec.prop_names, deterministic=True)
+    try:
+        return translate(text, spec.prop_names, deterministic=True)
+    except UnsupportedError:
+        if spec.inputs.n_adversarial:
+            raise
+        return translate(text, spec.prop_names, deterministic=False)
 
 
 def prefer_mask(spec) -> tuple[np.ndarray | None, str]:
@@ -146,6 +157,8 @@ def synthesize_spec(path: str, args=None, *, keep_outputs: bool = False, formula
         aut = automaton_for(spec, formula=formula)
     with meter.stage("abstract"):
         built = abstract_from(prep, keep_outputs=keep_outputs)
+    if not hasattr(aut, "delta"):  # nondeterministic Büchi: emptiness check with a lasso
+        return _synthesize_nba(prep, built, aut, meter)
     with meter.stage("solve"):
         from shiftsynth.solvers.synthesis import solve_only
 
@@ -157,3 +170,29 @@ def synthesize_spec(path: str, args=None, *, keep_outputs: bool = False, formula
     with meter.stage("strategy and schedule"):
         sol = synthesize(built.abstraction, aut, prefer=mask, prefer_name=name, initial_state=x0, solved=first)
     return Synthesized(prep, built, aut, sol, initial, meter)
+
+
+def _synthesize_nba(prep, built, nba, meter) -> Synthesized:
+    from shiftsynth.core.solution import Solution, Status
+    from shiftsynth.solvers.emptiness import nba_emptiness
+
+    with meter.stage("solve"):
+        res = nba_emptiness(built.abstraction, nba)
+    with meter.stage("refine initial state"):
+        initial = choose_initial(prep, res.winning)
+    x0 = initial.get("state") if initial.get("state") is not None else initial.get("fallback")
+    with meter.stage("strategy and schedule"):
+        if x0 is not None and res.winning[x0]:
+            res = nba_emptiness(built.abstraction, nba, x0=x0)
+    status = Status.REALIZABLE if res.nonempty else Status.UNREALIZABLE
+    info = {
+        "automaton_states": nba.n_states,
+        "automaton_states_kept": nba.n_states,
+        "arena_states": res.info["product_states"],
+        "winning_states": int(np.count_nonzero(res.winning)),
+        "initial_winning_states": int(np.count_nonzero(res.winning)),
+        "iterations": {"components": res.info["components"]},
+        "seconds": {},
+    }
+    sol = Solution(status, "nondeterministic-buchi", res.winning, None, None, res.schedule, res.x0, info)
+    return Synthesized(prep, built, nba, sol, initial, meter)

@@ -33,15 +33,18 @@ def register(sub, parent) -> None:
 
 def schedule_word(syn, schedule, x0: int) -> tuple[list[int], list[int]]:
     """Automaton letters read along the schedule from ``x0``, as a lasso ``(prefix, cycle)``."""
-    st = syn.solution.strategy
+    from shiftsynth.solvers.product import automaton_letters
+
+    ab = syn.built.abstraction
+    ell = automaton_letters(ab, syn.automaton.prop_names)
+    L, N = ab.n_letters, ab.shift.N
     p, c = len(schedule.prefix), len(schedule.period)
-    letters = schedule.letters(p + st.N + c)
     x = int(x0)
     word = []
-    for a in letters:
-        x = (x % (st.L ** (st.N - 1))) * st.L + int(a)
-        word.append(int(st.ell[x]))
-    return word[: p + st.N], word[p + st.N :]
+    for a in schedule.letters(p + N + c):
+        x = (x % (L ** (N - 1))) * L + int(a)
+        word.append(int(ell[x]))
+    return word[: p + N], word[p + N :]
 
 
 def solution_json(syn) -> dict:
@@ -79,7 +82,8 @@ def run(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         st = syn.solution.strategy
-        _atomic(out / "strategy.npz", lambda fh: np.savez_compressed(fh, **st.to_npz_dict()))
+        if st is not None:
+            _atomic(out / "strategy.npz", lambda fh: np.savez_compressed(fh, **st.to_npz_dict()))
         _atomic(out / "solution.json", lambda fh: fh.write(json.dumps(doc, indent=2, default=float).encode()))
         if syn.solution.schedule is not None:
             sch = syn.solution.schedule

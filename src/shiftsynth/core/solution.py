@@ -72,8 +72,9 @@ class Solution:
         Automaton kind solved (``safety``, ``buchi``, ``generalized-buchi``, ``co-buchi``, ``parity``).
     initial_win : ndarray of bool, shape (n_x,)
         Shift states winning together with the automaton's initial state.
-    strategy : Strategy
-        Holds the whole winning region (see :meth:`winning_states`).
+    strategy : Strategy or None
+        Holds the whole winning region (see :meth:`winning_states`); None for a
+        nondeterministic automaton (emptiness check: only a lasso schedule).
     preference : Preference or None
     schedule : Schedule or None
         For controller-only games from a given initial state: the ultimately
@@ -87,7 +88,7 @@ class Solution:
     status: Status
     objective: str
     initial_win: np.ndarray
-    strategy: Strategy
+    strategy: Strategy | None
     preference: Preference | None = None
     schedule: Schedule | None = None
     initial_state: int | None = None

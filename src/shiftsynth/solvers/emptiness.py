@@ -113,7 +113,7 @@ def _path(indptr, indices, letters_by_edge, start_nodes, goal, allowed=None):
     return nodes[1], out
 
 
-def nba_emptiness(ab: Abstraction, nba) -> LassoResult:
+def nba_emptiness(ab: Abstraction, nba, *, x0: int | None = None) -> LassoResult:
     """Find an accepting lasso of the product of a (controller-only) abstraction with an NBA.
 
     Parameters
@@ -121,6 +121,8 @@ def nba_emptiness(ab: Abstraction, nba) -> LassoResult:
     ab : Abstraction
         Without adversarial modes.
     nba : NondeterministicBuchi
+    x0 : int, optional
+        Build the lasso from this shift state (when it is winning).
 
     Returns
     -------
@@ -164,7 +166,10 @@ def nba_emptiness(ab: Abstraction, nba) -> LassoResult:
     idx, lts = dst[order], letter[order]
     k = int(np.flatnonzero(internal & acc)[0])
     u, v, a_uv = int(src[k]), int(dst[k]), int(letter[k])
-    starts = np.concatenate([p * n_x + np.arange(n_x) for p in init_p])
+    if x0 is not None and winning[x0]:
+        starts = np.array([p * n_x + int(x0) for p in init_p])
+    else:
+        starts = np.concatenate([p * n_x + np.arange(n_x) for p in init_p])
     head = _path(indptr, idx, lts, starts, u)
     if head is None:  # u unreachable from the initial nodes: pick an accepting edge that is reachable
         cand = np.flatnonzero(internal & acc)

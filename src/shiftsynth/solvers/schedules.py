@@ -4,8 +4,9 @@ For controller-only games the achieved frequency is the mean of a schedule's
 period. The strategy's schedule is valid but may waste steps on detours. This
 search tries periodic words of preferred-rich letters: follow the strategy's
 schedule for ``t`` steps, then repeat the word forever; the lasso is kept when
-every product state it visits is winning and its cycle carries every acceptance
-set (for safety: just winning). Such a lasso satisfies the specification on the
+every product state it visits is winning and the marks on its cycle are accepting
+for the objective (every set for generalized Büchi, none of set 0 for co-Büchi,
+an even largest priority for parity, nothing more for safety). Such a lasso satisfies the specification on the
 abstraction; the caller re-checks it with the automaton.
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from shiftsynth.core.strategy import Schedule, Strategy
 
-__all__ = ["improve_schedule"]
+__all__ = ["accepting", "improve_schedule"]
 
 
 def _canonical_words(C: int, max_len: int):
@@ -32,7 +33,21 @@ def _canonical_words(C: int, max_len: int):
             yield w
 
 
-def _lasso_ok(st: Strategy, q: int, x: int, mem_sets: int, word, limit: int):
+def accepting(st: Strategy, inf: int) -> bool:
+    """Whether a cycle whose edges carry the union ``inf`` of marks is accepting for ``st``'s objective."""
+    if st.kind == "safety":
+        return True
+    if st.kind == "buchi":
+        full = (1 << st.n_sets) - 1
+        return inf & full == full
+    if st.kind == "co-buchi":
+        return not inf & 1
+    if st.kind == "parity":  # marks are 1 << priority: the largest priority is the highest bit
+        return inf > 0 and (inf.bit_length() - 1) % 2 == 0
+    raise ValueError(f"unknown strategy kind {st.kind!r}")
+
+
+def _lasso_ok(st: Strategy, q: int, x: int, word, limit: int):
     """Repeat ``word`` from ``(q, x)``; return the cycle's start index and visited states, or None."""
     seen: dict = {}
     path = []
@@ -41,13 +56,10 @@ def _lasso_ok(st: Strategy, q: int, x: int, mem_sets: int, word, limit: int):
         key = (q, x, step % len(word))
         if key in seen:
             k = seen[key]
-            cyc_marks = 0
+            inf = 0
             for m in marks_on[k:]:
-                cyc_marks |= m
-            full = (1 << mem_sets) - 1
-            if mem_sets and cyc_marks & full != full:
-                return None
-            return k, path
+                inf |= m
+            return (k, path) if accepting(st, inf) else None
         seen[key] = step
         if not st.winning(q, x):
             return None
@@ -88,14 +100,13 @@ def improve_schedule(
     best = base.frequency(weight)
     words = sorted(_canonical_words(st.C, max_len), key=lambda w: (-np.mean(weight[list(w)]), len(w)))
     lead = base.letters(max_prefix)
-    k_sets = st.n_sets if st.kind == "buchi" else 0
     for w in words:
         freq = float(np.mean(weight[list(w)]))
         if freq <= best + 1e-12 or time.perf_counter() - t0 > budget:
             break
         q, x = st.initial_q, int(x0)
         for t in range(max_prefix + 1):
-            res = _lasso_ok(st, q, x, k_sets, w, limit=4 * (st.N + len(w)) * max(len(st.succ), 1))
+            res = _lasso_ok(st, q, x, w, limit=4 * (st.N + len(w)) * max(len(st.succ), 1))
             if res is not None:
                 k, path = res
                 prefix = list(lead[:t]) + [w[i % len(w)] for i in range(k)]

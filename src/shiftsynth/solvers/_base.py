@@ -1,0 +1,59 @@
+"""The arena protocol: what every solver needs of a game arena.
+
+Two implementations: :class:`~shiftsynth.solvers.product.ShiftProductArena`
+(implicit, bit-packed, no transition relation) and
+:class:`~shiftsynth.solvers.explicit.ExplicitArena` (CSR arrays). Sets are
+opaque arena arrays supporting ``&`` and ``|``; everything else goes through
+the methods below, so :mod:`~shiftsynth.solvers.fixpoints` and
+:mod:`~shiftsynth.solvers.zielonka` run unchanged on both.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+__all__ = ["Arena"]
+
+
+class Arena(Protocol):
+    """A turn-based game: states (controller), choices (environment), edges (one successor)."""
+
+    def empty(self) -> np.ndarray: ...
+
+    def full(self) -> np.ndarray: ...
+
+    def complement(self, Z: np.ndarray) -> np.ndarray: ...
+
+    def count(self, Z: np.ndarray) -> int: ...
+
+    def to_bool(self, Z: np.ndarray) -> np.ndarray: ...
+
+    def from_bool(self, B: np.ndarray) -> np.ndarray: ...
+
+    def lift(self, Z: np.ndarray) -> np.ndarray:
+        """Edges whose target state is in ``Z``."""
+        ...
+
+    def pre(self, U: np.ndarray, *, player: str = "controller", domain: np.ndarray | None = None) -> np.ndarray:
+        """States from which ``player`` forces the next edge into ``U``."""
+        ...
+
+    def choice_pre(self, U: np.ndarray, *, quant: str, domain: np.ndarray | None = None) -> np.ndarray: ...
+
+    def state_pre(self, V: np.ndarray, *, quant: str, domain: np.ndarray | None = None) -> np.ndarray: ...
+
+    def choice_domain(self, GE: np.ndarray) -> np.ndarray: ...
+
+    def marks(self, j: int) -> np.ndarray: ...
+
+    def priority_levels(self) -> list[int]: ...
+
+    def priority_mask(self, d: int) -> np.ndarray: ...
+
+    def rejecting_states(self) -> np.ndarray: ...
+
+    def initial_states(self) -> np.ndarray: ...
+
+    def first_choice(self, good: np.ndarray) -> np.ndarray: ...
