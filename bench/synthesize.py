@@ -13,7 +13,8 @@ generalized Büchi automaton) on the noise-free traffic abstraction with 3^N sta
   backward reachability;
 * Storm (stormpy): the product with state-based marks (an "edge state" per product edge) built in
   memory as an MDP; ``Pmax=? [ G F "acc0" & G F "acc1" ]`` (Storm's LTL through its bundled Spot).
-  Build time is reported apart from checking time.
+  Build time is reported apart from checking time. States without incoming edges are peeled
+  off first (a Storm 2.0 bug, see ``storm_solve``).
 
 All three must agree state by state; the script asserts it.
 """
@@ -97,8 +98,29 @@ def explicit_solve(arena, n_sets: int) -> np.ndarray:
     return win[:n].reshape(arena.n_q, arena.n_x)
 
 
+def _peel(succ: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Remove, round by round, states without incoming edges; return the remaining mask and the rounds."""
+    n = succ.shape[0]
+    alive = np.ones(n, bool)
+    rounds = []
+    while True:
+        indeg = np.bincount(succ[alive].ravel(), minlength=n)
+        drop = alive & (indeg == 0)
+        if not drop.any():
+            return alive, rounds
+        rounds.append(np.flatnonzero(drop))
+        alive &= ~drop
+
+
 def storm_solve(arena):
-    """Storm on the edge-state MDP; returns (win per product state, build seconds, check seconds)."""
+    """Storm on the edge-state MDP; returns (win per product state, build seconds, check seconds).
+
+    Storm 2.0's LTL engine for MDPs drops states without incoming edges and then fails
+    ("Invalid item count ... of state labeling"). Such states cannot influence any other
+    state, so they are peeled off (round by round) before building the model, and their
+    values are filled in afterwards: for a prefix-independent objective on a deterministic
+    model, a state's value is the maximum over its successors' values.
+    """
     import stormpy
 
     n_q, n_x, L = arena.n_q, arena.n_x, arena.L
@@ -108,44 +130,38 @@ def storm_solve(arena):
     q_of = np.repeat(np.arange(n_q), n_x)
     xp = np.tile(np.arange(n_x), n_q)
     qn = arena.delta_kept[q_of, arena.ell[xp]]
-    rows = np.arange(n * L)
-    e = rows // L
-    a = rows % L
-    x2 = (xp[e] % arena.R) * L + a
-    cols = qn[e] * n_x + x2  # the next edge state: from row qn into x''
-    # Storm 2.0's LTL engine for MDPs drops states without incoming edges and then fails
-    # ("Invalid item count ... of state labeling"); a hub state h = n with a self-loop and one
-    # action into every state gives each state a predecessor without changing any value
-    hub_rows = n * L + np.arange(n + 1)
-    rows = np.concatenate([rows, hub_rows])
-    cols = np.concatenate([cols, np.arange(n), [n]])
-    groups = np.concatenate([np.arange(n) * L, [n * L]])
-    b = stormpy.datastructures.SparseMatrixBuilder(
-        rows=len(rows), columns=n + 1, entries=len(rows), force_dimensions=True, has_custom_row_grouping=True, row_groups=n + 1
-    )
-    b.add_next_values(rows.astype(np.uint64), cols.astype(np.uint64), np.ones(len(rows)), groups.astype(np.uint64))
-    lab = stormpy.models.StateLabeling(n + 1)
+    succ = (qn[:, None] * n_x + ((xp % arena.R) * L)[:, None] + np.arange(L)[None, :]).astype(np.int64)  # (n, L)
+    alive, rounds = _peel(succ)
+    core = np.flatnonzero(alive)
+    index = np.full(n, -1, np.int64)
+    index[core] = np.arange(len(core))
+    m = len(core)
+    rows = np.arange(m * L)
+    cols = index[succ[core]].ravel()
+    b = stormpy.datastructures.SparseMatrixBuilder(rows=m * L, columns=m, entries=m * L, force_dimensions=True,
+                                                   has_custom_row_grouping=True, row_groups=m)
+    b.add_next_values(rows.astype(np.uint64), cols.astype(np.uint64), np.ones(m * L), (np.arange(m) * L).astype(np.uint64))
+    lab = stormpy.models.StateLabeling(m)
+    mk = marks[q_of, arena.ell[xp]][core]
     for j in range(arena.aut.n_sets):
-        name = f"acc{j}"
-        lab.add_label(name)
-        on = np.flatnonzero((marks[q_of, arena.ell[xp]] >> j) & 1)
-        lab.set_states(name, stormpy.datastructures.BitVector(n + 1, on.tolist()))
+        lab.add_label(f"acc{j}")
+        lab.set_states(f"acc{j}", stormpy.datastructures.BitVector(m, np.flatnonzero((mk >> j) & 1).tolist()))
     lab.add_label("init")
-    lab.set_states("init", stormpy.datastructures.BitVector(n + 1, [n]))
-    comp = stormpy.models.SparseModelComponents(transition_matrix=b.build(), state_labeling=lab)
-    mdp = stormpy.models.SparseMdp(comp)
+    lab.set_states("init", stormpy.datastructures.BitVector(m, True))
+    mdp = stormpy.models.SparseMdp(stormpy.models.SparseModelComponents(transition_matrix=b.build(), state_labeling=lab))
     t_build = time.perf_counter() - t0
     formula = " & ".join(f'G F "acc{j}"' for j in range(arena.aut.n_sets))
     prop = stormpy.parse_properties(f"Pmax=? [ {formula} ]")[0]
     t1 = time.perf_counter()
     res = stormpy.model_checking(mdp, prop, only_initial_states=False)
     t_check = time.perf_counter() - t1
-    vals = np.asarray(res.get_value_vector())[:n]
-    win_e = vals > 1 - 1e-9
+    win_e = np.zeros(n, bool)
+    win_e[core] = np.asarray(res.get_value_vector()) > 1 - 1e-9
+    for drop in reversed(rounds):  # peeled states: won iff some successor is
+        win_e[drop] = win_e[succ[drop]].any(axis=1)
     # product state (q, x) is won iff some letter a leads to a won edge state (q, succ(x, a))
     W = win_e.reshape(n_q, arena.R, L).any(axis=2)
-    win = np.tile(W, (1, L))
-    return win, t_build, t_check
+    return np.tile(W, (1, L)), t_build, t_check
 
 
 def main() -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from shiftsynth.abstractor.build import build_abstraction
@@ -147,7 +148,7 @@ def _print(doc: dict) -> None:
     t.add_column("states", justify="right")
     t.add_column("meaning")
     for name, count in doc["label_counts"].items():
-        t.add_row(name, f"{count:,}", doc["label_notes"].get(name, ""))
+        t.add_row(name, f"{count:,}", escape(doc["label_notes"].get(name, "")))
     for name, letters in doc["letter_labels"].items():
         t.add_row(name, "(inputs)", ", ".join(letters))
     c.print(t)

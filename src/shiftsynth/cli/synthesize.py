@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from shiftsynth.cli.abstract import _atomic
@@ -109,15 +110,15 @@ def _print(doc: dict) -> None:
         f"abstract states winning from the initial automaton state: {doc['initial_winning_states']:,} of {doc['abstract_states']:,}"
     )
     ini = doc["initial"]
-    c.print(f"initial state: {ini.get('reason')}")
+    c.print(f"initial state: {escape(str(ini.get('reason')))}")
     if "schedule" in doc:
         s = doc["schedule"]
-        c.print(f"schedule from abstract state {s['initial_state']}: {s['text']}")
+        c.print(f"schedule from abstract state {s['initial_state']}: {escape(s['text'])}")
         c.print(f"  the automaton accepts the schedule's label word: {'yes' if s['automaton_accepts'] else 'NO'}")
     if "preference" in doc:
         p = doc["preference"]
         ach = "-" if p["achieved"] is None else f"{p['achieved']:.4g}"
-        c.print(f"preferred input {p['proposition']!r}: long-run frequency {ach}, upper bound {p['upper_bound']:.4g}; {p['explanation']}")
+        c.print(f"preferred input {p['proposition']!r}: long-run frequency {ach}, upper bound {p['upper_bound']:.4g}; {escape(p['explanation'])}")
     t = Table(title="stages")
     t.add_column("stage")
     t.add_column("seconds", justify="right")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from shiftsynth.core.theorems import Analysis
@@ -106,7 +107,7 @@ def print_analysis(a: Analysis, spec_path: str, console: Console | None = None) 
         f"cond(P) = {_g(cert['condition'])}; scope: {cert['scope']}"
     )
     for note in cert["notes"]:
-        c.print(f"  note: {note}")
+        c.print(f"  note: {escape(note)}")
 
     t = Table(title=f"parameters at N = {a.N}, tau = {d['tau']:g}", show_lines=False)
     t.add_column("quantity")
@@ -140,28 +141,29 @@ def print_analysis(a: Analysis, spec_path: str, console: Console | None = None) 
         )
     c.print(t)
 
-    th = Table(title="bisimulation conditions", show_lines=True)
-    th.add_column("condition")
-    th.add_column("outputs")
-    th.add_column("sound: N for eps", justify="right")
-    th.add_column("sound: eps at N", justify="right")
-    th.add_column("why / meaning", max_width=60)
-    th.add_column("as printed", max_width=60)
+    c.rule("bisimulation conditions (sound; as printed)")
     for name, res in a.theorems.items():
-        s = res.sound
-        mark = " (in use)" if name == a.in_use else ""
-        th.add_row(res.title + mark, res.abstraction, _g(s.N), _g(s.epsilon), s.reason or "", _printed_cell(res))
-    c.print(th)
-
+        sd = res.sound
+        mark = "  [bold](in use)[/bold]" if name == a.in_use else ""
+        c.print(f"[bold]{res.title}[/bold] - {res.abstraction} outputs{mark}")
+        c.print(f"  sound: eps at N = {a.N}: {_g(sd.epsilon)}; smallest N for the requested eps: {_g(sd.N)}"
+                + (f"; no N certifies less than {_g(sd.floor)}" if sd.floor else ""))
+        if sd.reason:
+            c.print(f"    {escape(sd.reason)}")
+        for r in res.as_printed:
+            if r.epsilon is None and not r.applicable:
+                c.print(f"  as printed ({escape(r.label)}): inapplicable: {escape(r.reason)}")
+            else:
+                c.print(f"  as printed ({escape(r.label)}): N = {_g(r.N)}, eps(N = {a.N}) = {_g(r.epsilon)}")
     ini = d["initial"]
     if ini.get("covered") is not None or "reason" in ini:
         cov = ini.get("covered")
         word = "covered" if cov else ("NOT covered" if cov is False else "not checked")
-        c.print(f"initial state: {word}; {ini.get('reason', '')}")
+        c.print(f"initial state: {word}; {escape(ini.get('reason', ''))}")
         if ini.get("theorem5_radius") is not None:
             c.print(
                 f"  Theorem 5 radius: {_g(ini['theorem5_radius'])} sound, {_g(ini['theorem5_radius_as_printed'])} as printed; "
                 f"nearest abstract output {_g(ini.get('nearest_distance'))} away"
             )
     ok, line = verdict(a)
-    c.print(("[green]" if ok else "[red]") + line + ("[/green]" if ok else "[/red]"))
+    c.print(("[green]" if ok else "[red]") + escape(line) + ("[/green]" if ok else "[/red]"))
