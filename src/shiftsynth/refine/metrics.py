@@ -17,6 +17,8 @@ derives, per set and instant,
   ``violated`` when the lower bound exceeds eps at some instant, ``inconclusive``
   otherwise. The bounds are pointwise in time; for a statement simultaneous over
   all ``K + 1`` instants choose ``z`` with ``(K + 1) c (1 - Phi(z))`` small.
+  With ``instants`` only the instants where the guarantee claims the set count
+  (for a refined controller: where the abstract state carries the set's label).
 
 For linear systems the exact moments give ``sqrt(tr Cov + dist_2(m, A)^2)``,
 an exact (not statistical) upper bound of ``d``, reported beside the estimates.
@@ -63,6 +65,9 @@ class SetValidation:
         Largest distance of the noise-free trajectory to the set at the sampling
         instants and at the substeps, when a noise-free trajectory is given.
     verdict : {"holds", "violated", "inconclusive"}
+        Over the claimed instants; ``inconclusive`` when no instant is claimed.
+    instants : ndarray of bool, shape (K + 1,)
+        The instants the verdict and the maxima below are about (all by default).
     """
 
     name: str
@@ -81,8 +86,11 @@ class SetValidation:
     noise_free_max_sampled: float | None
     noise_free_max_between: float | None
     verdict: str
+    instants: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.instants is None:
+            object.__setattr__(self, "instants", np.ones(self.upper.shape, bool))
         freeze_fields(
             self,
             (
@@ -99,11 +107,21 @@ class SetValidation:
             ),
             float,
         )
+        freeze_fields(self, ("instants",), bool)
 
     @property
     def worst(self) -> int:
-        """Sampling instant with the largest upper bound."""
-        return int(np.argmax(self.upper))
+        """Claimed sampling instant with the largest upper bound (0 when none is claimed)."""
+        if not self.instants.any():
+            return 0
+        return int(np.argmax(np.where(self.instants, self.upper, -np.inf)))
+
+    def claimed_max(self, name: str) -> float | None:
+        """Largest value of the per-instant field ``name`` over the claimed instants (None if none)."""
+        if not self.instants.any():
+            return None
+        values = np.asarray(getattr(self, name))[self.instants]
+        return float(values.max())
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -146,13 +164,19 @@ class Validation:
         out = []
         for s in self.sets:
             k = s.worst
+            n_claimed = int(s.instants.sum())
+            if n_claimed == 0:
+                out.append(f"{s.name}: inconclusive: no sampling instant claims this set")
+                continue
+            where = "" if n_claimed == s.instants.size else f" ({n_claimed} claimed instants)"
             text = (
                 f"{s.name}: {s.verdict}: empirical moment distance <= {s.upper[k]:.4g} (z = {self.z:g}, "
                 f"{self.runs:,} runs; estimate {s.estimate[k]:.4g}, lower {s.lower[k]:.4g}) at t = {self.times[k]:.4g} "
-                f"against eps = {self.eps:g}; max mean distance {s.dist_mean.max():.4g}, max RMS {s.dist_rms.max():.4g}"
+                f"against eps = {self.eps:g}{where}; max mean distance {s.claimed_max('dist_mean'):.4g}, "
+                f"max RMS {s.claimed_max('dist_rms'):.4g}"
             )
             if s.exact is not None:
-                text += f"; exact-moment bound max {s.exact.max():.4g}"
+                text += f"; exact-moment bound max {s.claimed_max('exact'):.4g}"
             out.append(text)
         return tuple(out)
 
@@ -180,16 +204,22 @@ def _num(x):
 
 def _set_json(s: SetValidation) -> dict:
     k = s.worst
+    claimed = bool(s.instants.any())
+
+    def top(name):
+        return _num(s.claimed_max(name)) if claimed else None
+
     return {
         "verdict": s.verdict,
+        "claimed_instants": int(s.instants.sum()),
         "worst_step": k,
-        "max_upper": _num(float(s.upper[k])),
-        "max_estimate": _num(float(s.estimate.max())),
-        "max_lower": _num(float(s.lower.max())),
-        "max_dist_mean": _num(float(s.dist_mean.max())),
-        "max_dist_rms": _num(float(s.dist_rms.max())),
-        "max_outside": _num(float(s.outside.max())),
-        "max_exact": None if s.exact is None else _num(float(s.exact.max())),
+        "max_upper": _num(float(s.upper[k])) if claimed else None,
+        "max_estimate": top("estimate"),
+        "max_lower": top("lower"),
+        "max_dist_mean": top("dist_mean"),
+        "max_dist_rms": top("dist_rms"),
+        "max_outside": top("outside"),
+        "max_exact": None if s.exact is None else top("exact"),
         "ever_outside_sampled": s.ever_outside_sampled,
         "ever_outside": s.ever_outside,
         "max_between_outside": None if s.between_outside is None else _num(float(s.between_outside.max())),
@@ -203,6 +233,7 @@ def _set_json(s: SetValidation) -> dict:
         "dist_mean": _list(s.dist_mean),
         "dist_rms": _list(s.dist_rms),
         "outside": _list(s.outside),
+        "instants": s.instants.tolist(),
         "exact": _list(s.exact),
         "between_outside": _list(s.between_outside),
         "between_mean_max": _list(s.between_mean_max),
@@ -221,12 +252,23 @@ def _confidence(st, runs: int, z: float) -> tuple[np.ndarray, np.ndarray, np.nda
     return estimate, upper, lower
 
 
-def _verdict(upper: np.ndarray, lower: np.ndarray, eps: float) -> str:
-    if np.all(upper <= eps):
+def _verdict(upper: np.ndarray, lower: np.ndarray, eps: float, instants: np.ndarray) -> str:
+    if not instants.any():
+        return "inconclusive"
+    if np.all(upper[instants] <= eps):
         return "holds"
-    if np.any(lower > eps):
+    if np.any(lower[instants] > eps):
         return "violated"
     return "inconclusive"
+
+
+def _instants(instants, name: str, K1: int) -> np.ndarray:
+    if instants is None or name not in instants:
+        return np.ones(K1, bool)
+    mask = np.asarray(instants[name], bool)
+    if mask.shape != (K1,):
+        raise ShapeError(f"instants[{name!r}] has shape {mask.shape}; expected ({K1},), one flag per sampling instant")
+    return mask
 
 
 def _noise_free_max(noise_free, region, S: int) -> tuple[float | None, float | None]:
@@ -236,7 +278,7 @@ def _noise_free_max(noise_free, region, S: int) -> tuple[float | None, float | N
     return float(d[::S].max()), float(d.max())
 
 
-def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: float = 3.0) -> Validation:
+def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: float = 3.0, instants: Mapping | None = None) -> Validation:
     """Compare a simulation with the precision eps at every sampling instant.
 
     Parameters
@@ -253,6 +295,9 @@ def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: 
         Noise-free trajectory along the same sequence (same substeps), for its excursions.
     z : float
         Width of the one-sided confidence margin in standard errors (> 0).
+    instants : mapping of str to array_like of bool, shape (K + 1,), optional
+        Per set, the sampling instants where the guarantee claims it; the verdict
+        and the reported maxima are over these (default: every instant).
 
     Returns
     -------
@@ -263,7 +308,7 @@ def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: 
     UnsupportedError
         If ``eps`` or ``z`` is not positive, or ``sim`` has no statistics for a set.
     ShapeError
-        If ``exact`` has a different number of instants than ``sim``.
+        If ``exact`` or an ``instants`` mask has a different number of instants than ``sim``.
     """
     if not eps > 0 or not z > 0:
         raise UnsupportedError(f"eps and z must be > 0; got eps = {eps!r}, z = {z!r}")
@@ -275,6 +320,7 @@ def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: 
         if name not in sim.set_names:
             raise UnsupportedError(f"the simulation has no statistics for set {name!r}; pass it to simulate(sets=...)")
         st = sim.stats(name)
+        mask = _instants(instants, name, K1)
         estimate, upper, lower = _confidence(st, sim.runs, z)
         nf_s, nf_b = _noise_free_max(noise_free, region, sim.substeps)
         out.append(
@@ -294,7 +340,8 @@ def validate(sim, eps: float, sets: Mapping, *, exact=None, noise_free=None, z: 
                 ever_outside=st.ever_outside,
                 noise_free_max_sampled=nf_s,
                 noise_free_max_between=nf_b,
-                verdict=_verdict(upper, lower, eps),
+                verdict=_verdict(upper, lower, eps, mask),
+                instants=mask,
             )
         )
     return Validation(float(eps), float(z), sim.runs, sim.times, tuple(out))

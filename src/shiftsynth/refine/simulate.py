@@ -33,7 +33,7 @@ True
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -360,8 +360,11 @@ class _Streams:
             acc.sample(k, X)
 
 
-def _run_chunk(scheme: Scheme, X, letters, gens, sizes, streams: _Streams, start: int, inter: bool) -> None:
-    """Advance the runs ``X`` (n, R) of one chunk (global rows from ``start``) through all periods."""
+def _run_chunk(scheme: Scheme, X, letters, gens, sizes, streams: _Streams, start: int, inter: bool, tick=None) -> None:
+    """Advance the runs ``X`` (n, R) of one chunk (global rows from ``start``) through all periods.
+
+    ``tick(R)`` is called after each period with the number of runs advanced.
+    """
     R, S = X.shape[1], scheme.steps
     accs = streams.accs.values()
     kr = max(0, min(streams.kept_sub.shape[0] - start, R))
@@ -385,6 +388,8 @@ def _run_chunk(scheme: Scheme, X, letters, gens, sizes, streams: _Streams, start
             for acc in accs:
                 acc.end_period(k)
         streams.sample(k + 1, X.T)
+        if tick is not None:
+            tick(R)
     for acc in accs:
         acc.end_chunk()
 
@@ -451,6 +456,7 @@ def simulate(
     chunk: int = 16 * BLOCK,
     sets: Mapping | None = None,
     method: str = "auto",
+    progress: Callable[[float], None] | None = None,
 ) -> Simulation:
     """Simulate the closed loop under an input sequence, vectorised over runs.
 
@@ -483,6 +489,9 @@ def simulate(
     method : {"auto", "exponential", "rk4", "euler"}
         Integrator; ``"auto"`` is ``"exponential"`` for linear-type drifts and
         ``"rk4"`` for nonlinear ones (see :mod:`shiftsynth.refine._schemes`).
+    progress : callable, optional
+        Called as ``progress(fraction)`` with the fraction of run-periods done
+        (after every period of every chunk); for progress bars.
 
     Returns
     -------
@@ -511,12 +520,20 @@ def simulate(
     gens, (pilot_gen,) = _blocks(runs, seed)
     accs = _accumulators(system, inputs, scheme, x0, letters, tau, substeps, sets, runs, pilot_gen, inter)
     streams = _Streams(n, K, scheme.steps, keep, accs)
+    tick = None
+    if progress is not None:
+        done = [0]
+
+        def tick(R: int) -> None:
+            done[0] += R
+            progress(done[0] / (runs * K))
+
     for start in range(0, runs, chunk_runs):
         stop = min(runs, start + chunk_runs)
         first = start // BLOCK
         sizes = [min(BLOCK, stop - b * BLOCK) for b in range(first, -(-stop // BLOCK))]
         X = np.array((np.broadcast_to(x0, (stop - start, n)) if x0.ndim == 1 else x0[start:stop]).T, float, order="C")
-        _run_chunk(scheme, X, letters, gens[first : first + len(sizes)], sizes, streams, start, inter)
+        _run_chunk(scheme, X, letters, gens[first : first + len(sizes)], sizes, streams, start, inter, tick)
     S = scheme.steps
     return Simulation(
         times=tau * np.arange(K + 1),
