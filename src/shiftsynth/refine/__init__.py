@@ -1,7 +1,10 @@
 """Refinement stage: closed-loop simulation of the concrete system and validation.
 
-So far this stage holds the closed-loop simulator and the validation metrics
-(issue 7, part A); the refinement of strategies into controllers follows.
+:func:`refine_controller` turns a solved game into a controller of the concrete
+system (a schedule, or a feedback controller with adversarial modes; see
+:mod:`shiftsynth.core.controller`); :func:`claimed_instants` says where the
+guarantee claims each output set along a closed loop; the environment policies
+of :mod:`shiftsynth.refine.environment` drive feedback loops in simulation.
 
 Representation: an input sequence is an array of *letters*, one per sampling
 period (``letters[k]`` acts on ``[k tau, (k + 1) tau)``), a letter being a
@@ -29,6 +32,12 @@ True
 'holds'
 """
 
+from shiftsynth.refine.controller import claimed_instants as claimed_instants
+from shiftsynth.refine.controller import given_schedule as given_schedule
+from shiftsynth.refine.controller import refine_controller as refine_controller
+from shiftsynth.refine.controller import shift_path as shift_path
+from shiftsynth.refine.environment import random_environments as random_environments
+from shiftsynth.refine.environment import worst_case_environment as worst_case_environment
 from shiftsynth.refine.exact import ExactMoments as ExactMoments
 from shiftsynth.refine.exact import exact_moments as exact_moments
 from shiftsynth.refine.exact import moment_distance_bound as moment_distance_bound
@@ -48,9 +57,15 @@ __all__ = (
     "SetValidation",
     "Simulation",
     "Validation",
+    "claimed_instants",
     "exact_moments",
+    "given_schedule",
     "moment_distance_bound",
     "noise_free",
+    "random_environments",
+    "refine_controller",
+    "shift_path",
     "simulate",
     "validate",
+    "worst_case_environment",
 )
