@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import sys
@@ -47,19 +48,7 @@ def with_overrides(spec: Spec, args) -> Spec:
     fields.update(changes)
     if fields["outputs"] == "probabilistic" and fields["delta"] is None:
         raise SpecError("probabilistic outputs need a delta ([abstraction].delta or --delta)")
-    new = AbstractionParams(**fields)
-    return Spec(
-        spec.path,
-        spec.system,
-        spec.inputs,
-        spec.certificate,
-        new,
-        spec.propositions,
-        spec.specification,
-        spec.initial,
-        spec.lines,
-        spec.text,
-    )
+    return dataclasses.replace(spec, abstraction=AbstractionParams(**fields))
 
 
 def certify(spec: Spec) -> Certificate:

@@ -12,7 +12,7 @@ import numpy as np
 
 from shiftsynth.abstractor.memory import StageMeter
 from shiftsynth.abstractor.outputs import one_step
-from shiftsynth.abstractor.relate import relatedness
+from shiftsynth.abstractor.relate import Relatedness, relatedness
 from shiftsynth.cli.abstract import abstract_from
 from shiftsynth.cli.common import Prepared, prepare
 from shiftsynth.errors import SpecError, UnsupportedError
@@ -81,7 +81,10 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
             "reason": "no sound relation is certified, so no abstract state is related to x0",
         }
     onestep = one_step(spec.system, spec.inputs, spec.abstraction.tau)
-    r = relatedness(onestep, a.N, spec.initial, rel)
+    if rel.get("name") == "exact_moment_q":
+        r = _probabilistic_relatedness(spec, onestep, a.N, rel)
+    else:
+        r = relatedness(onestep, a.N, spec.initial, rel)
     related = r.related
     good = related & initial_win
     out = {
@@ -108,7 +111,7 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
         return out
     near = int(idx[np.argmin(r.distance[idx])])
     d_near = float(r.distance[near])
-    if eps_rel is not None:
+    if eps_rel is not None and r.threshold is not None:
         # the precision the relation certifies from x0 itself: the relation's level grown to reach x0
         if r.metric == "P":
             lmin = float(np.linalg.eigvalsh(np.asarray(rel["P"], float))[0])
@@ -123,6 +126,8 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
         )
     elif related.any():
         why = "x0 is related only to losing abstract states"
+    elif r.threshold is None:
+        why = f"the relation in use ({rel.get('name')}) offers no test of a concrete initial state"
     else:
         why = f"x0 is related to no abstract state (nearest distance {r.distance.min():.4g} > {r.threshold:.4g})"
     extra = ""
@@ -136,6 +141,27 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
         reason=f"x0 is NOT covered at the requested eps: {why}{extra}",
     )
     return out
+
+
+def _probabilistic_relatedness(spec, onestep, N: int, rel: dict) -> Relatedness:
+    """x0 against the random outputs H_q (exact-moment relation of S_q, linear systems).
+
+    ``E[(x0 - H)^T P (x0 - H)] = (x0 - m)^T P (x0 - m) + tr(P Cov H) <= (x0 - m)^T P (x0 - m) + lambda_max(P) tr(Cov H)``,
+    a sound upper bound from the means and the component variances of every output.
+    """
+    from shiftsynth.abstractor.moments import noise_maps
+    from shiftsynth.abstractor.qoutputs import iter_moments
+
+    P = np.asarray(rel["P"], float)
+    R = np.linalg.cholesky(P)
+    lmax = float(np.linalg.eigvalsh(P)[-1])
+    noise = noise_maps(onestep.affine, spec.system.diffusion, spec.abstraction.tau, discrete=spec.system.time == "discrete")
+    out = np.empty(onestep.n_letters**N)
+    x0 = np.asarray(spec.initial, float)
+    for start, mean, var in iter_moments(onestep, noise, np.asarray(rel["x_s"], float), N):
+        dR = (mean - x0) @ R
+        out[start : start + len(mean)] = np.sum(dR * dR, axis=1) + lmax * var.sum(axis=1)
+    return Relatedness(out, rel.get("level"), "P")
 
 
 def synthesize_spec(path: str, args=None, *, keep_outputs: bool = False, formula: str | None = None) -> Synthesized:

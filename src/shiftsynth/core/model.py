@@ -30,6 +30,7 @@ __all__ = [
     "LinearDrift",
     "NonlinearDrift",
     "Proposition",
+    "SimulationParams",
     "Spec",
     "Specification",
     "SwitchedDrift",
@@ -357,6 +358,31 @@ class Specification:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class SimulationParams:
+    """The ``[simulation]`` section: defaults of ``shiftsynth run`` and ``simulate``.
+
+    Parameters
+    ----------
+    runs : int, optional
+        Monte Carlo runs (the command's default when None).
+    seed : int, optional
+    periods : int, optional
+        Sampling periods simulated.
+    substeps : int
+        Integrator substeps per period (continuous time).
+    schedules : tuple of (str, str)
+        Named schedules (``"a b (c d)^omega"`` over controlled mode names) simulated
+        beside the refined controller, e.g. a schedule printed in a paper.
+    """
+
+    runs: int | None = None
+    seed: int | None = None
+    periods: int | None = None
+    substeps: int = 50
+    schedules: tuple = ()
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class Spec:
     """A whole, validated spec file.
 
@@ -372,6 +398,9 @@ class Spec:
     initial : ndarray of float, shape (n,), optional
     lines : dict of str to int
         Line number of every key path (``"system.A"``), for later error messages.
+    text : str
+        The file's text.
+    simulation : SimulationParams
     """
 
     path: str
@@ -384,6 +413,7 @@ class Spec:
     initial: np.ndarray | None = None
     lines: dict = field(default_factory=dict)
     text: str = ""
+    simulation: SimulationParams = field(default_factory=SimulationParams)
 
     def __post_init__(self) -> None:
         freeze_fields(self, ("initial",), float)

@@ -20,6 +20,7 @@ from shiftsynth.core.model import (
     Inputs,
     LinearDrift,
     NonlinearDrift,
+    SimulationParams,
     Spec,
     Specification,
     SwitchedDrift,
@@ -33,7 +34,7 @@ from shiftsynth.specs.reader import Reader
 
 __all__ = ["load_spec", "loads_spec"]
 
-_TOP = ("system", "inputs", "certificate", "abstraction", "propositions", "specification", "initial")
+_TOP = ("system", "inputs", "certificate", "abstraction", "propositions", "specification", "initial", "simulation")
 _SYSTEM = ("name", "time", "time_unit", "A", "B", "c", "D", "drift", "constants", "diffusion")
 _DIFFUSION = ("kind", "G", "Sigma", "scale")
 _INPUTS = ("modes", "boxes", "quantization", "adversarial")
@@ -59,6 +60,7 @@ _ABSTRACTION = (
 )
 _SPECIFICATION = ("formula", "prefer")
 _INITIAL = ("state",)
+_SIMULATION = ("runs", "seed", "periods", "substeps", "schedules")
 _RELATIONS = ("auto", "exact-moment", "theorem1", "theorem2", "theorem3", "theorem4")
 _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
 
@@ -112,6 +114,7 @@ def loads_spec(text: str, *, path: str = "<string>") -> Spec:
     if r.has("initial"):
         r.check_keys("initial", _INITIAL)
         initial = r.array("initial.state", (system.n,))
+    simulation = _read_simulation(r, inputs)
     lines = {k: v[0] for k, v in r.positions.items()}
     return Spec(
         path=path,
@@ -124,6 +127,7 @@ def loads_spec(text: str, *, path: str = "<string>") -> Spec:
         initial=initial,
         lines=lines,
         text=text,
+        simulation=simulation,
     )
 
 
@@ -429,3 +433,28 @@ def _read_specification(r: Reader, propositions) -> Specification | None:
                 SpecNameError,
             )
     return Specification(formula, pos[0], pos[1], prefer)
+
+
+def _read_simulation(r: Reader, inputs: Inputs) -> SimulationParams:
+    if not r.has("simulation"):
+        return SimulationParams()
+    from shiftsynth.core.controller import parse_schedule
+
+    r.check_keys("simulation", _SIMULATION)
+    given = r.raw("simulation.schedules", {})
+    if not isinstance(given, dict):
+        raise r.error("simulation.schedules", "must be a table of name = \"a b (c d)^omega\" over controlled mode names")
+    schedules = []
+    for name, text in given.items():
+        try:
+            parse_schedule(text, inputs.names)
+        except SpecError as err:
+            raise r.error(f"simulation.schedules.{name}", err.message) from None
+        schedules.append((name, text))
+    return SimulationParams(
+        runs=r.number("simulation.runs", None, positive=True, integer=True),
+        seed=r.number("simulation.seed", None, nonnegative=True, integer=True),
+        periods=r.number("simulation.periods", None, positive=True, integer=True),
+        substeps=r.number("simulation.substeps", 50, positive=True, integer=True),
+        schedules=tuple(schedules),
+    )
