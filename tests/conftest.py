@@ -29,3 +29,31 @@ def traffic_prepared():
     from shiftsynth.cli.common import prepare
 
     return prepare(str(EXAMPLES / "traffic.toml"))
+
+
+#: Monte Carlo runs of the example runs in the tests (the command's default is 10,000)
+EXAMPLE_RUNS = 2000
+EXAMPLE_SEED = 1
+
+
+@pytest.fixture(scope="session")
+def example_run(tmp_path_factory):
+    """``example_run(stem)``: run ``shiftsynth run examples/<stem>.toml`` once per session.
+
+    Returns ``(exit_code, out_dir, report)`` with the parsed ``report.json``.
+    """
+    import json
+
+    from shiftsynth.cli.main import main
+
+    cache: dict = {}
+
+    def get(stem: str):
+        if stem not in cache:
+            out = tmp_path_factory.mktemp(f"run_{stem}")
+            argv = ["run", str(EXAMPLES / f"{stem}.toml"), "--out", str(out), "--runs", str(EXAMPLE_RUNS), "--seed", str(EXAMPLE_SEED)]
+            code = main(argv)
+            cache[stem] = (code, out, json.loads((out / "report.json").read_text(encoding="utf-8")))
+        return cache[stem]
+
+    return get
