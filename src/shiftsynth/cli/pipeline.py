@@ -164,26 +164,38 @@ def _probabilistic_relatedness(spec, onestep, N: int, rel: dict) -> Relatedness:
     return Relatedness(out, rel.get("level"), "P")
 
 
-def synthesize_spec(path: str, args=None, *, keep_outputs: bool = False, formula: str | None = None) -> Synthesized:
-    """Load, certify, analyse, abstract, translate and solve a spec file."""
+def synthesize_spec(
+    path: str, args=None, *, keep_outputs: bool = False, formula: str | None = None, on_stage=None
+) -> Synthesized:
+    """Load, certify, analyse, abstract, translate and solve a spec file.
+
+    ``on_stage(text)``, when given, is called as each stage starts (for a status line).
+    """
     from shiftsynth.solvers.synthesis import synthesize
 
+    tell = on_stage or (lambda text: None)
     meter = StageMeter()
+    tell("check: certificate and bisimulation conditions")
     with meter.stage("check"):
         prep = prepare(path, args)
     spec = prep.spec
+    tell("translate: formula to a deterministic automaton")
     with meter.stage("translate"):
         aut = automaton_for(spec, formula=formula)
+    tell(f"abstract: {spec.inputs.n_letters}^{prep.analysis.N} symbolic states")
     with meter.stage("abstract"):
         built = abstract_from(prep, keep_outputs=keep_outputs)
+    tell("solve: the game on the product with the automaton")
     with meter.stage("solve"):
         from shiftsynth.solvers.synthesis import solve_only
 
         first = solve_only(built.abstraction, aut)
+    tell("relate x0 to an abstract state")
     with meter.stage("refine initial state"):
         initial = choose_initial(prep, first.initial_win)
     mask, name = prefer_mask(spec)
     x0 = initial.get("state") if initial.get("state") is not None else initial.get("fallback")
+    tell("strategy, schedule and preferred input")
     with meter.stage("strategy and schedule"):
         sol = synthesize(built.abstraction, aut, prefer=mask, prefer_name=name, initial_state=x0, solved=first)
     return Synthesized(prep, built, aut, sol, initial, meter)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from contextlib import contextmanager
 
-__all__ = ["progress_bar"]
+__all__ = ["progress_bar", "stage_status"]
 
 
 @contextmanager
@@ -49,3 +49,26 @@ def progress_bar(description: str, *, enabled: bool | None = None):
     finally:
         if state["task"] is not None:
             progress.stop()
+
+
+@contextmanager
+def stage_status(*, enabled: bool | None = None):
+    """Yield a callback ``update(text)`` that prints each stage as it starts, dimmed, on stderr.
+
+    Plain lines rather than a live display, so that the progress bars of long
+    stages (one live display at a time) can still appear. Silent when stderr is
+    not a terminal.
+    """
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    if not enabled:
+        yield lambda text: None
+        return
+    import time
+
+    from rich.console import Console
+    from rich.markup import escape
+
+    console = Console(stderr=True, highlight=False)
+    start = time.perf_counter()
+    yield lambda text: console.print(f"[dim]{time.perf_counter() - start:6.1f} s  {escape(text)}[/dim]")

@@ -26,6 +26,7 @@ from rich.table import Table
 from shiftsynth.cli.closedloop import check_counts, closed_loop, settings
 from shiftsynth.cli.common import add_spec_argument
 from shiftsynth.cli.pipeline import synthesize_spec
+from shiftsynth.cli.progress import stage_status
 from shiftsynth.cli.rundoc import run_json
 from shiftsynth.cli.runfiles import write_controller, write_json, write_plots, write_text
 from shiftsynth.errors import SpecError
@@ -99,22 +100,26 @@ def outcome(syn, cl) -> tuple[int, str]:
 def run(args) -> int:
     schedules = parse_schedule_option(args.schedule)
     check_counts(args)
-    syn = synthesize_spec(args.spec, args, keep_outputs=False, formula=args.formula)
-    spec, meter = syn.prep.spec, syn.meter
-    cl = None
-    if syn.solution.realizable and syn.prep.analysis.data.get("relation"):
-        cl = closed_loop(syn, settings(spec, args), extra_schedules=schedules, meter=meter)
-    code, line = outcome(syn, cl)
-    out = Path(args.out) if args.out else Path("runs") / Path(spec.path).stem
-    out.mkdir(parents=True, exist_ok=True)
-    files, note = [], None
-    with meter.stage("report"):
+    with stage_status() as tell:
+        syn = synthesize_spec(args.spec, args, keep_outputs=False, formula=args.formula, on_stage=tell)
+        spec, meter = syn.prep.spec, syn.meter
+        cl = None
+        if syn.solution.realizable and syn.prep.analysis.data.get("relation"):
+            tell("refine and simulate")
+            cl = closed_loop(syn, settings(spec, args), extra_schedules=schedules, meter=meter)
+        code, line = outcome(syn, cl)
+        out = Path(args.out) if args.out else Path("runs") / Path(spec.path).stem
+        out.mkdir(parents=True, exist_ok=True)
+        files, note = [], None
         if cl is not None:
             files += write_controller(out, syn, cl)
             if not args.no_plots:
-                plotted, note = write_plots(out, syn, cl)
+                tell("plots")
+                with meter.stage("plots"):
+                    plotted, note = write_plots(out, syn, cl)
                 files += plotted
-        files += ["report.json", "report.md"]
+    files += ["report.json", "report.md"]
+    with meter.stage("report"):
         doc = run_json(syn, cl, exit_code=code, line=line, meter=meter, files=files)
         if note:
             doc["notes"] = [f"plots skipped: {note}"]
