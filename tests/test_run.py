@@ -67,6 +67,7 @@ def test_paper_example_report(example_run):
     # THEORY.md section 5: the SDE as printed gives a mean distance up to 0.79 and an RMS distance up to 1.43
     assert 0.6 < comp["max_dist_mean"] < 1.0 and 1.2 < comp["max_dist_rms"] < 1.7
     md = (out / "report.md").read_text()
+    assert "no N can certify eps = 0.5 with this relation: its precision never falls below 16.81" in md
     assert "requested eps = 0.5: NOT certified" in md and "(no guarantee: comparison only): violated" in md
     assert "the requested eps = 0.5 is NOT certified" in doc["verdict"]["line"]
     assert "given schedule 'paper'" in md and "max RMS distance" in md

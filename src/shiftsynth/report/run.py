@@ -102,10 +102,14 @@ def _check_section(doc: dict) -> list[str]:
         f"- relation in use: {(chk.get('relation') or {}).get('title', 'none')}; certified eps = {_g(chk['epsilon_certified'])} "
         f"at N = {chk['N']} (requested: {_g(chk['epsilon_requested'])})",
         f"- **{chk['verdict']}**",
-        "",
     ]
-    rows = [[t["title"], t["abstraction"], _g(t["N"]), _g(t["epsilon"])] for t in chk["theorems"].values()]
-    lines += [*_table(["condition (sound)", "outputs", "N for eps", "eps at N"], rows), ""]
+    use = chk["theorems"].get(chk["in_use"] or "", {})
+    floor, req = use.get("floor"), chk["epsilon_requested"]
+    if not chk["certified"] and floor is not None and req is not None and floor > req:
+        lines.append(f"- no N can certify eps = {_g(req)} with this relation: its precision never falls below {_g(floor)}")
+    lines.append("")
+    rows = [[t["title"], t["abstraction"], _g(t["N"]), _g(t["epsilon"]), _g(t.get("floor"))] for t in chk["theorems"].values()]
+    lines += [*_table(["condition (sound)", "outputs", "N for eps", "eps at N", "no N certifies less than"], rows), ""]
     return lines
 
 
