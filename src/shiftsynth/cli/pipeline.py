@@ -12,7 +12,7 @@ import numpy as np
 
 from shiftsynth.abstractor.memory import StageMeter
 from shiftsynth.abstractor.outputs import one_step
-from shiftsynth.abstractor.relate import relatedness
+from shiftsynth.abstractor.relate import Relatedness, relatedness
 from shiftsynth.cli.abstract import abstract_from
 from shiftsynth.cli.common import Prepared, prepare
 from shiftsynth.errors import SpecError, UnsupportedError
@@ -92,7 +92,10 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
             "reason": "no sound relation is certified, so no abstract state is related to x0",
         }
     onestep = one_step(spec.system, spec.inputs, spec.abstraction.tau)
-    r = relatedness(onestep, a.N, spec.initial, rel)
+    if rel.get("name") == "exact_moment_q":
+        r = _probabilistic_relatedness(spec, onestep, a.N, rel)
+    else:
+        r = relatedness(onestep, a.N, spec.initial, rel)
     related = r.related
     good = related & initial_win
     out = {
@@ -119,7 +122,7 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
         return out
     near = int(idx[np.argmin(r.distance[idx])])
     d_near = float(r.distance[near])
-    if eps_rel is not None:
+    if eps_rel is not None and r.threshold is not None:
         # the precision the relation certifies from x0 itself: the relation's level grown to reach x0
         if r.metric == "P":
             lmin = float(np.linalg.eigvalsh(np.asarray(rel["P"], float))[0])
@@ -130,6 +133,8 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
         why = f"the relation certifies eps = {eps_rel}, not the requested {eps_req}" if eps_rel is not None else "no certified relation"
     elif related.any():
         why = "x0 is related only to losing abstract states"
+    elif r.threshold is None:
+        why = f"the relation in use ({rel.get('name')}) offers no test of a concrete initial state"
     else:
         why = f"x0 is related to no abstract state (nearest distance {r.distance.min():.4g} > {r.threshold:.4g})"
     extra = ""
@@ -145,28 +150,62 @@ def choose_initial(prep: Prepared, initial_win: np.ndarray) -> dict:
     return out
 
 
-def synthesize_spec(path: str, args=None, *, keep_outputs: bool = False, formula: str | None = None) -> Synthesized:
-    """Load, certify, analyse, abstract, translate and solve a spec file."""
+def _probabilistic_relatedness(spec, onestep, N: int, rel: dict) -> Relatedness:
+    """x0 against the random outputs H_q (exact-moment relation of S_q, linear systems).
+
+    ``E[(x0 - H)^T P (x0 - H)] = (x0 - m)^T P (x0 - m) + tr(P Cov H) <= (x0 - m)^T P (x0 - m) + lambda_max(P) tr(Cov H)``,
+    a sound upper bound from the means and the component variances of every output.
+    """
+    from shiftsynth.abstractor.moments import noise_maps
+    from shiftsynth.abstractor.qoutputs import iter_moments
+
+    P = np.asarray(rel["P"], float)
+    R = np.linalg.cholesky(P)
+    lmax = float(np.linalg.eigvalsh(P)[-1])
+    noise = noise_maps(onestep.affine, spec.system.diffusion, spec.abstraction.tau, discrete=spec.system.time == "discrete")
+    out = np.empty(onestep.n_letters**N)
+    x0 = np.asarray(spec.initial, float)
+    for start, mean, var in iter_moments(onestep, noise, np.asarray(rel["x_s"], float), N):
+        dR = (mean - x0) @ R
+        out[start : start + len(mean)] = np.sum(dR * dR, axis=1) + lmax * var.sum(axis=1)
+    return Relatedness(out, rel.get("level"), "P")
+
+
+def synthesize_spec(
+    path: str, args=None, *, keep_outputs: bool = False, formula: str | None = None, on_stage=None
+) -> Synthesized:
+    """Load, certify, analyse, abstract, translate and solve a spec file.
+
+    ``on_stage(text)``, when given, is called as each stage starts (for a status line).
+    """
     from shiftsynth.solvers.synthesis import synthesize
 
+    tell = on_stage or (lambda text: None)
     meter = StageMeter()
+    tell("check: certificate and bisimulation conditions")
     with meter.stage("check"):
         prep = prepare(path, args)
     spec = prep.spec
+    tell("translate: formula to a deterministic automaton")
     with meter.stage("translate"):
         aut = automaton_for(spec, formula=formula)
+    tell(f"abstract: {spec.inputs.n_letters}^{prep.analysis.N} symbolic states")
     with meter.stage("abstract"):
         built = abstract_from(prep, keep_outputs=keep_outputs)
     if not hasattr(aut, "delta"):  # nondeterministic Büchi: emptiness check with a lasso
+        tell("solve: emptiness of the product with a nondeterministic Büchi automaton")
         return _synthesize_nba(prep, built, aut, meter)
+    tell("solve: the game on the product with the automaton")
     with meter.stage("solve"):
         from shiftsynth.solvers.synthesis import solve_only
 
         first = solve_only(built.abstraction, aut)
+    tell("relate x0 to an abstract state")
     with meter.stage("refine initial state"):
         initial = choose_initial(prep, first.initial_win)
     mask, name = prefer_mask(spec)
     x0 = initial.get("state") if initial.get("state") is not None else initial.get("fallback")
+    tell("strategy, schedule and preferred input")
     with meter.stage("strategy and schedule"):
         sol = synthesize(built.abstraction, aut, prefer=mask, prefer_name=name, initial_state=x0, solved=first)
     return Synthesized(prep, built, aut, sol, initial, meter)
