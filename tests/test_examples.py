@@ -122,6 +122,9 @@ def test_example_writes_report_and_plots(example_run, stem):
         assert name in files, f"{stem}: {name} missing from {files}"
     for name in files:
         data = (out / name).read_bytes()
+        if name.endswith(".csv"):  # a header and at least one row per scheduled letter (or feedback step)
+            assert len(data.decode().strip().splitlines()) >= 2, f"{stem}: {name} has no rows"
+            continue
         assert len(data) > 100, f"{stem}: {name} is nearly empty ({len(data)} bytes)"
         if name.endswith(".png"):
             assert data.startswith(PNG) and len(data) > 5000, f"{stem}: {name} is not a PNG with content"

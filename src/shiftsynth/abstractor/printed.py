@@ -82,8 +82,13 @@ def constants(ctx) -> PrintedConstants:
 
 def _eta_readings(ctx, pc):
     out = [("eta from Lemma 1 (printed constants)", pc.eta_lemma1)]
-    if ctx.eta_exact(1) is not None:
-        out.append(("eta exact", ctx.eta_exact))
+    if ctx.linear and ctx.onestep.affine.shared:  # closed form: cheap for every N
+
+        def exact(n):
+            v = ctx.eta_exact(n)
+            return math.inf if v is None else v
+
+        out.append(("eta exact", exact))
     return out
 
 

@@ -66,6 +66,12 @@ class Schedule:
     q_states: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        prefix, period = _minimal_lasso(list(np.asarray(self.prefix, np.int64)), list(np.asarray(self.period, np.int64)))
+        if len(prefix) != len(self.prefix) or len(period) != len(self.period):
+            object.__setattr__(self, "states", None)  # the visited states no longer align
+            object.__setattr__(self, "q_states", None)
+        object.__setattr__(self, "prefix", np.array(prefix, np.int64))
+        object.__setattr__(self, "period", np.array(period, np.int64))
         freeze_fields(self, ("prefix", "period", "states", "q_states"), np.int64)
 
     def letters(self, K: int) -> np.ndarray:
@@ -95,6 +101,19 @@ class Schedule:
             "period_letters": self.period.tolist(),
             "text": self.text(),
         }
+
+
+def _minimal_lasso(prefix: list, period: list) -> tuple[list, list]:
+    """The same infinite word with the shortest period and prefix: ``u u (v u)^w`` becomes ``u (u v)^w``."""
+    n = len(period)
+    for p in range(1, n + 1):  # primitive root of the period
+        if n % p == 0 and period == period[:p] * (n // p):
+            period = period[:p]
+            break
+    while prefix and period and prefix[-1] == period[-1]:
+        prefix = prefix[:-1]
+        period = [period[-1], *period[:-1]]
+    return prefix, period
 
 
 def _bit(rows: np.ndarray, q: int, y: int) -> bool:
