@@ -10,6 +10,11 @@ modes (both lights green / light 1 red) at N = 24 (16.8 million states).
 
 from __future__ import annotations
 
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # as the CLI does, before numpy
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import dataclasses
 import statistics

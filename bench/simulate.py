@@ -9,6 +9,11 @@ before it, and the peak of numpy's traced allocations (``tracemalloc``).
 
 from __future__ import annotations
 
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # as the CLI does, before numpy
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import sys
 import time

@@ -21,6 +21,11 @@ All three must agree state by state; the script asserts it.
 
 from __future__ import annotations
 
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # as the CLI does, before numpy
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import sys
 import time
@@ -138,8 +143,9 @@ def storm_solve(arena):
     m = len(core)
     rows = np.arange(m * L)
     cols = index[succ[core]].ravel()
-    b = stormpy.datastructures.SparseMatrixBuilder(rows=m * L, columns=m, entries=m * L, force_dimensions=True,
-                                                   has_custom_row_grouping=True, row_groups=m)
+    b = stormpy.datastructures.SparseMatrixBuilder(
+        rows=m * L, columns=m, entries=m * L, force_dimensions=True, has_custom_row_grouping=True, row_groups=m
+    )
     b.add_next_values(rows.astype(np.uint64), cols.astype(np.uint64), np.ones(m * L), (np.arange(m) * L).astype(np.uint64))
     lab = stormpy.models.StateLabeling(m)
     mk = marks[q_of, arena.ell[xp]][core]

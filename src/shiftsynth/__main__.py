@@ -2,4 +2,4 @@
 
 from shiftsynth.cli.main import entry
 
-entry()
+entry()  # entry() limits BLAS threads before numpy is imported

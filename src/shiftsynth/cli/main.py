@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from shiftsynth import __version__
 from shiftsynth.errors import ShiftsynthError
 
-__all__ = ["entry", "main"]
+__all__ = ["entry", "limit_blas_threads", "main"]
 
 #: subcommand modules under ``shiftsynth.cli``; each defines ``register(subparsers, parent)``
 COMMANDS = ("check", "abstract", "translate", "synthesize", "export", "verify", "simulate", "run")
@@ -77,6 +77,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def limit_blas_threads() -> None:
+    """Use one BLAS thread unless the user chose otherwise (call before numpy is imported).
+
+    shiftsynth's matrix products are small (state dimension n) and many; a second BLAS
+    thread only adds synchronisation, and on a busy 2-core machine it made ``check`` 3.5x
+    slower (2.7 s with one thread, 9.4 s with two, measured on the low-noise traffic example).
+    """
+    import os
+
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
 def entry() -> None:
     """Console-script entry point."""
+    limit_blas_threads()
     sys.exit(main())
