@@ -27,10 +27,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from shiftsynth.abstractor.build import build_abstraction  # noqa: E402
-from shiftsynth.abstractor.dynamics import affine_maps  # noqa: E402
-from shiftsynth.core.model import Inputs  # noqa: E402
-from shiftsynth.specs.loader import load_spec  # noqa: E402
+from shiftsynth.abstractor.build import build_abstraction
+from shiftsynth.abstractor.dynamics import affine_maps
+from shiftsynth.core.model import Inputs
+from shiftsynth.specs.loader import load_spec
 
 
 def _rss() -> int:

@@ -25,9 +25,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from shiftsynth.core.sets import BoxSet  # noqa: E402
-from shiftsynth.refine import exact_moments, simulate, validate  # noqa: E402
-from shiftsynth.specs.loader import load_spec  # noqa: E402
+from shiftsynth.core.sets import BoxSet
+from shiftsynth.refine import exact_moments, simulate, validate
+from shiftsynth.specs.loader import load_spec
 
 PAPER = [0, 0, 0, 2, 1, 0, 0, 2, 1, 0, 0, 2, 1, 2]
 

@@ -38,11 +38,11 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from shiftsynth.abstractor.build import build_abstraction  # noqa: E402
-from shiftsynth.solvers.product import ShiftProductArena  # noqa: E402
-from shiftsynth.solvers.synthesis import solve_product  # noqa: E402
-from shiftsynth.specs import translate  # noqa: E402
-from shiftsynth.specs.loader import load_spec  # noqa: E402
+from shiftsynth.abstractor.build import build_abstraction
+from shiftsynth.solvers.product import ShiftProductArena
+from shiftsynth.solvers.synthesis import solve_product
+from shiftsynth.specs import translate
+from shiftsynth.specs.loader import load_spec
 
 
 def _rss_peak() -> int:
