@@ -15,13 +15,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from shiftsynth.abstractor.dynamics import affine_maps
-from shiftsynth.abstractor.dynamics import letter_drifts as abstractor_letter_drifts
 from shiftsynth.abstractor.moments import noise_maps, propagate_moments
+from shiftsynth.core.linear import letter_drifts
 from shiftsynth.core.model import Diffusion, Inputs, LinearDrift, SwitchedDrift, System
 from shiftsynth.core.sets import BoxSet, ComplementSet, UnionSet
 from shiftsynth.errors import ShapeError, UnsupportedError
 from shiftsynth.refine import exact_moments, moment_distance_bound, noise_free, simulate, validate
-from shiftsynth.refine._maps import letter_drifts
 from shiftsynth.refine._project import candidates, objective
 from shiftsynth.refine._schemes import build_scheme
 from shiftsynth.specs.loader import load_spec, loads_spec
@@ -33,7 +32,7 @@ W = BoxSet(np.zeros(5), np.full(5, 16.0))
 
 # -- references ------------------------------------------------------------------------------
 def reference_moments(system, inputs, x0, letters, tau):
-    """Exact mean and second moment by the abstractor's maps (an independent implementation)."""
+    """Exact mean and second moment by the abstractor's maps (its own recursion over the shared generator, checked against an ODE solve in test_linear.py)."""
     maps = affine_maps(system, inputs, tau)
     noise = noise_maps(maps, system.diffusion, tau, discrete=system.time == "discrete")
     m, S = np.asarray(x0, float)[None], np.outer(x0, x0)[None]
@@ -134,11 +133,35 @@ def _random_linear(seed, kind):
     return System(f"random-{kind}", "continuous", "s", n, drift, diffusion), inputs
 
 
-# -- the refine copy of the maps agrees with the abstractor's ---------------------------------------
+# -- the shared letter drifts agree with a letter-by-letter transcription -----------------------------
+def _naive_letter_drifts(system, inputs):
+    drift = system.drift
+    adv = inputs.adversarial_values if inputs.n_adversarial else np.zeros((1, 0))
+    D = drift.D if drift.D is not None else np.zeros((system.n, adv.shape[1]))
+    A, b = [], []
+    for c in range(inputs.n_modes):
+        for w in adv:
+            if isinstance(drift, SwitchedDrift):
+                A.append(drift.A[c])
+                b.append(drift.c[c] + D @ w)
+            else:
+                A.append(drift.A)
+                b.append(drift.B @ inputs.values[c] + drift.c + D @ w)
+    return np.array(A), np.array(b)
+
+
 @pytest.mark.parametrize("kind", ["multiplicative", "additive"])
-def test_letter_drifts_match_abstractor(kind):
+def test_letter_drifts_match_transcription(kind):
     system, inputs = _random_linear(3, kind)
-    for got, want in zip(letter_drifts(system, inputs), abstractor_letter_drifts(system, inputs), strict=True):
+    for got, want in zip(letter_drifts(system, inputs), _naive_letter_drifts(system, inputs), strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
+
+
+def test_letter_drifts_with_adversarial_inputs(examples):
+    s = load_spec(examples / "zone_weather.toml")
+    A, b = letter_drifts(s.system, s.inputs)
+    assert A.shape[0] == s.inputs.n_modes * s.inputs.n_adversarial
+    for got, want in zip((A, b), _naive_letter_drifts(s.system, s.inputs), strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-14)
 
 

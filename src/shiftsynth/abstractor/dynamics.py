@@ -15,9 +15,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from shiftsynth.core._arrays import freeze_fields
-from shiftsynth.core.model import Inputs, LinearDrift, NonlinearDrift, SwitchedDrift, System
+from shiftsynth.core.linear import affine_flow, letter_drifts
+from shiftsynth.core.model import Inputs, NonlinearDrift, System
 
-__all__ = ["AffineMaps", "affine_maps", "letter_drifts", "letter_names"]
+__all__ = ["AffineMaps", "affine_maps", "letter_names"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -61,31 +62,6 @@ def letter_names(inputs: Inputs) -> tuple[str, ...]:
     return tuple(f"{c}/{a}" for c in inputs.names for a in inputs.adversarial_names)
 
 
-def letter_drifts(system: System, inputs: Inputs) -> tuple[np.ndarray, np.ndarray]:
-    """Return the drift ``(A[l], b[l])`` of every letter of a linear-type system.
-
-    Returns
-    -------
-    A : ndarray, shape (L, n, n)
-    b : ndarray, shape (L, n)
-    """
-    drift = system.drift
-    n = system.n
-    adv = inputs.adversarial_values if inputs.n_adversarial else np.zeros((1, 0))
-    if isinstance(drift, LinearDrift):
-        base_A = [drift.A] * inputs.n_modes
-        base_b = [drift.B @ u + drift.c for u in inputs.values]
-    elif isinstance(drift, SwitchedDrift):
-        base_A = list(drift.A)
-        base_b = list(drift.c)
-    else:
-        raise TypeError(f"letter_drifts needs a linear or switched drift; got {type(drift).__name__}")
-    D = drift.D if drift.D is not None else np.zeros((n, adv.shape[1]))
-    A = np.array([a for a in base_A for _ in range(len(adv))]).reshape(-1, n, n)
-    b = np.array([bb + D @ w for bb in base_b for w in adv]).reshape(-1, n)
-    return A, b
-
-
 def affine_maps(system: System, inputs: Inputs, tau: float) -> AffineMaps:
     """Exact one-period maps of a linear, affine or switched affine system.
 
@@ -113,7 +89,7 @@ def affine_maps(system: System, inputs: Inputs, tau: float) -> AffineMaps:
     if isinstance(system.drift, NonlinearDrift):
         raise TypeError("affine_maps needs a linear or switched drift")
     A, b = letter_drifts(system, inputs)
-    L, n = b.shape
+    L = b.shape[0]
     if system.time == "discrete":
         Ad, bd = A.copy(), b.copy()
     else:
@@ -127,9 +103,6 @@ def affine_maps(system: System, inputs: Inputs, tau: float) -> AffineMaps:
             if key not in ad_cache:
                 ad_cache[key] = sla.expm(A[l] * tau)
             Ad[l] = ad_cache[key]
-            M = np.zeros((n + 1, n + 1))
-            M[:n, :n] = A[l]
-            M[:n, n] = b[l]
-            bd[l] = sla.expm(M * tau)[:n, n]
+            bd[l] = affine_flow(A[l], b[l], tau)[1]
     shared = bool(np.all(Ad == Ad[0]))
     return AffineMaps(Ad, bd, A, b, shared)

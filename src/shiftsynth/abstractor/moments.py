@@ -25,6 +25,7 @@ import scipy.linalg as sla
 
 from shiftsynth.abstractor.dynamics import AffineMaps
 from shiftsynth.core._arrays import freeze_fields
+from shiftsynth.core.linear import moment_generator
 from shiftsynth.core.model import Diffusion
 
 __all__ = ["NoiseMaps", "WeightedNoise", "noise_maps", "propagate_moments", "weighted_noise"]
@@ -83,27 +84,6 @@ class WeightedNoise:
         return np.einsum("ij,jk,ik->i", Y, Q, Y) + 2 * Y @ q + r
 
 
-def _stacked(A, b, diffusion: Diffusion, n: int) -> np.ndarray:
-    n2 = n * n
-    I = np.eye(n)
-    L = np.kron(A, I) + np.kron(I, A)
-    dim = 2 * n2 + n + 1
-    Z = np.zeros((dim, dim))
-    iD, iS, im, i1 = slice(0, n2), slice(n2, 2 * n2), slice(2 * n2, 2 * n2 + n), 2 * n2 + n
-    Z[iD, iD] = L
-    if diffusion.kind == "multiplicative":
-        Gc = sum(np.kron(G, G) for G in diffusion.G)
-        Z[iD, iD] += Gc
-        Z[iD, iS] = Gc
-    elif diffusion.kind == "additive":
-        Z[iD, i1] = (diffusion.Sigma @ diffusion.Sigma.T).reshape(-1)
-    Z[iS, iS] = L
-    Z[iS, im] = np.kron(b[:, None], I) + np.kron(I, b[:, None])
-    Z[im, im] = A
-    Z[im, i1] = b
-    return Z
-
-
 def noise_maps(maps: AffineMaps, diffusion: Diffusion, tau: float, *, discrete: bool = False) -> NoiseMaps:
     """Compute ``K, F, f`` for every letter.
 
@@ -135,7 +115,7 @@ def noise_maps(maps: AffineMaps, diffusion: Diffusion, tau: float, *, discrete: 
         return NoiseMaps(K, F, f, False)
     n2s = slice(0, n2)
     for l in range(L):
-        Phi = sla.expm(_stacked(maps.A[l], maps.b[l], diffusion, n) * tau)
+        Phi = sla.expm(moment_generator(maps.A[l], maps.b[l], diffusion) * tau)
         K[l] = Phi[n2s, n2 : 2 * n2]
         F[l] = Phi[n2s, 2 * n2 : 2 * n2 + n]
         f[l] = Phi[n2s, 2 * n2 + n]

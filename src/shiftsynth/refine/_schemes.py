@@ -41,9 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from shiftsynth.core.expr import evaluate
+from shiftsynth.core.linear import affine_flow, letter_drifts, letter_inputs, ou_covariance
 from shiftsynth.core.model import Diffusion, Inputs, NonlinearDrift, System
 from shiftsynth.errors import UnsupportedError
-from shiftsynth.refine._maps import affine_flow, letter_drifts, letter_inputs, ou_covariance
 
 __all__ = ["METHODS", "Scheme", "build_scheme", "deterministic_step", "drift_function"]
 

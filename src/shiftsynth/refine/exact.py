@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from shiftsynth.core._arrays import freeze_fields
+from shiftsynth.core.linear import letter_drifts, moment_step
 from shiftsynth.core.model import Inputs, NonlinearDrift, System
 from shiftsynth.errors import ShapeError, UnsupportedError
-from shiftsynth.refine._maps import letter_drifts, moment_step
 
 __all__ = ["ExactMoments", "exact_moments", "moment_distance_bound"]
 

@@ -1,10 +1,10 @@
-"""Per-letter drifts and exact matrix exponentials used by the simulators.
+"""Linear-type dynamics shared by the abstractor and the simulators.
 
-This duplicates, on purpose, the small part of :mod:`shiftsynth.abstractor.dynamics`
-and :mod:`shiftsynth.abstractor.moments` that ``refine`` needs: the stage
-boundaries (``tests/test_architecture.py``) forbid ``refine`` to import
-``abstractor``. The equations are the same (THEORY.md section 2); the tests check
-this copy against the abstractor's.
+Per-letter affine drifts ``A[l] x + b[l]``, their exact flows, the
+Ornstein-Uhlenbeck covariance (Van Loan) and the generator of the first and
+second moments (THEORY.md section 2). Both ``abstractor`` and ``refine`` build
+on these; keeping one copy means the simulators check the abstraction against
+the same equations, not a transcription of them.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ __all__ = [
     "affine_flow",
     "letter_drifts",
     "letter_inputs",
+    "moment_generator",
     "moment_step",
     "ou_covariance",
 ]
@@ -128,8 +129,24 @@ def ou_covariance(A: np.ndarray, Sigma: np.ndarray, h: float) -> np.ndarray:
     return 0.5 * (Q + Q.T)
 
 
-def _stacked(A: np.ndarray, b: np.ndarray, diffusion: Diffusion) -> np.ndarray:
-    """Generator of ``(vec D, vec Sbar, m, 1)``: noise part, noise-free second moment, mean."""
+def moment_generator(A: np.ndarray, b: np.ndarray, diffusion: Diffusion) -> np.ndarray:
+    """Generator of ``(vec D, vec Sbar, m, 1)`` for the drift ``A x + b``.
+
+    ``D`` is the second-moment part added by the noise, ``Sbar`` the noise-free
+    second moment, ``m`` the mean (see :func:`moment_step`).
+
+    Parameters
+    ----------
+    A : ndarray of float, shape (n, n)
+    b : ndarray of float, shape (n,)
+    diffusion : Diffusion
+
+    Returns
+    -------
+    ndarray of float, shape (2 n^2 + n + 1, 2 n^2 + n + 1)
+        ``Z`` with ``d/dt (vec D, vec Sbar, m, 1) = Z (vec D, vec Sbar, m, 1)``
+        (row-major ``vec``); the last row is zero.
+    """
     n = A.shape[0]
     n2 = n * n
     I = np.eye(n)
@@ -176,7 +193,7 @@ def moment_step(A: np.ndarray, b: np.ndarray, diffusion: Diffusion, h: float, *,
         (row-major ``vec``).
     """
     if not discrete:
-        return sla.expm(_stacked(A, b, diffusion) * h)
+        return sla.expm(moment_generator(A, b, diffusion) * h)
     n = A.shape[0]
     n2 = n * n
     iD, iS, im, i1 = slice(0, n2), slice(n2, 2 * n2), slice(2 * n2, 2 * n2 + n), 2 * n2 + n
