@@ -126,3 +126,11 @@ def test_lownoise_g_is_largest_round_value(examples):
     assert eps[0.026] == pytest.approx(0.489, abs=1e-3) and eps[0.026] <= 0.5
     assert eps[0.027] > 0.5
     assert np.isfinite(eps[0.027])
+
+
+def test_verdict_names_the_noise_floor(traffic_prepared):
+    from shiftsynth.report.check import verdict
+
+    ok, line = verdict(traffic_prepared.analysis)
+    # exact-moment floor 16.81 < Theorem 1's 663; the corollaries (noise-free system only) do not count
+    assert not ok and "no N can certify it" in line and ">= 16.81" in line

@@ -39,11 +39,33 @@ def verdict(a: Analysis) -> tuple[bool, str]:
         return True, f"certified: eps = {_g(eps)} at N = {a.N} by {a.theorems[a.in_use].title}"
     if eps is not None and eps <= eps_req:
         return True, f"certified: eps = {_g(eps)} <= {eps_req:g} at N = {a.N} by {a.theorems[a.in_use].title}"
-    floors = [t.sound.floor for t in a.theorems.values() if t.sound.floor is not None and t.abstraction == a.theorems[a.in_use].abstraction]
     line = f"NOT certified: eps = {eps_req:g} is not met at N = {a.N}; the smallest sound eps here is {_g(eps)} ({a.theorems[a.in_use].title})"
-    if floors and min(floors) > eps_req:
-        line += f"; no N can certify it (noise floor >= {_g(min(floors))})"
+    floor = _floor(a)
+    if floor is not None and floor > eps_req:
+        kind = a.theorems[a.in_use].abstraction
+        line += f"; no N can certify it with {kind} outputs (every sound condition's floor is >= {_g(floor)})"
     return False, line
+
+
+def _floor(a: Analysis) -> float | None:
+    """Least precision any sound condition on the in-use abstraction can certify at any N.
+
+    Conditions that cannot hold on this system (no precision at all, or the
+    corollaries on a stochastic system) do not count;
+    one condition whose floor is unknown makes the answer unknown (None).
+    """
+    kind = a.theorems[a.in_use].abstraction
+    noisy = a.data.get("system", {}).get("noise", "none") != "none"
+    floors = []
+    for name, t in a.theorems.items():
+        if t.abstraction != kind or (t.sound.epsilon is None and not t.sound.applicable):
+            continue
+        if noisy and name.startswith("corollary"):  # about the noise-free system, not this one
+            continue
+        if t.sound.floor is None:
+            return None
+        floors.append(t.sound.floor)
+    return min(floors) if floors else None
 
 
 def analysis_json(a: Analysis, spec_path: str) -> dict:
