@@ -1,0 +1,62 @@
+"""Atomic file output shared by the ``write_<fmt>`` functions.
+
+A writer first checks everything it can, then writes into a temporary file
+(or directory) next to the destination and renames it into place with
+:func:`os.replace`, so a failure never leaves a partial file behind.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+__all__ = ["atomic_dir", "atomic_file", "write_chunks"]
+
+
+def atomic_file(path, fill: Callable) -> Path:
+    """Call ``fill(binary_file)`` on a temporary file beside ``path``, then rename it to ``path``."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fill(fh)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_chunks(path, chunks: Iterable[bytes | str]) -> Path:
+    """Write text or byte chunks to ``path`` atomically."""
+
+    def fill(fh):
+        for c in chunks:
+            fh.write(c.encode("ascii") if isinstance(c, str) else c)
+
+    return atomic_file(path, fill)
+
+
+def atomic_dir(directory, files: dict[str, Callable]) -> list[Path]:
+    """Write several files into ``directory`` all or nothing.
+
+    ``files`` maps file names to ``fill(binary_file)`` callables. All files are
+    written into a temporary directory inside ``directory`` first and moved
+    into place only when every one succeeded.
+    """
+    directory = Path(directory)
+    tmp = Path(tempfile.mkdtemp(dir=directory, prefix=".export-", suffix=".tmp"))
+    try:
+        for name, fill in files.items():
+            with open(tmp / name, "wb") as fh:
+                fill(fh)
+        out = []
+        for name in files:
+            os.replace(tmp / name, directory / name)
+            out.append(directory / name)
+        return out
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
