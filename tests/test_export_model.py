@@ -40,6 +40,7 @@ def test_tiny_models_build():
     ("changes", "exc", "message"),
     [
         ({"kind": "dtmc"}, ExportError, r"kind must be 'mdp' or 'smg'; got 'dtmc'"),
+        ({"name": "two\nlines"}, ExportError, r"name must be one line of text"),
         (
             {"state_ptr": [0, 1, 1], "choice_ptr": [0, 1]},
             ExportError,

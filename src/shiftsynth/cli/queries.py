@@ -126,5 +126,5 @@ def product_queries(objective: str, *, game: bool, player: str = "controller") -
     """Property lines for a product model whose acceptance is the LTL ``objective`` over its labels."""
     if not game:
         return ["// acceptance marks are state labels of the product edges", f"Pmax=? [ {objective} ]"]
-    lines = ["// PRISM-games checks G/F objectives on games (rPATL), not G F (Büchi): for those use the PGSolver export"]
+    lines = ["// PRISM-games checks G/F objectives on games (rPATL), not G F (Buchi): for those use the PGSolver export"]
     return [*lines, f"<<{player}>> Pmax=? [ {objective} ]"]

@@ -192,6 +192,8 @@ class ExplicitModel:
     def __post_init__(self) -> None:
         if self.kind not in ("mdp", "smg"):
             raise ExportError(f"ExplicitModel: kind must be 'mdp' or 'smg'; got {self.kind!r}")
+        if not isinstance(self.name, str) or "\n" in self.name or "\r" in self.name:
+            raise ExportError(f"ExplicitModel: name must be one line of text (it becomes a file comment); got {self.name!r}")
         self._check_structure()
         n, m = self.n_states, self.n_choices
         initial = _vector("initial", self.initial, n, bool, "one flag per state")
@@ -235,12 +237,31 @@ class ExplicitModel:
             pr = pr.astype(np.float64)
         if pr.shape != (b,):
             raise ShapeError(f"ExplicitModel: probability has shape {pr.shape}; expected ({b},), one per branch")
+        if b == cp.size - 1:
+            # one branch per choice (every game graph): each probability must be 1 itself
+            off = None if (pr == 1.0).all() else ~((pr <= 1.0) & (pr >= 1.0 - SUM_TOLERANCE))
+            if off is not None and off.any():
+                c = int(np.flatnonzero(off)[0])
+                if not 0 < pr[c] <= 1:
+                    raise ExportError(f"ExplicitModel: branch {c} has probability {float(pr[c])!r}; probabilities must lie in (0, 1]")
+                s = int(np.searchsorted(sp, c, side="right") - 1)
+                raise ExportError(
+                    f"ExplicitModel: choice {c} (state {s}) has probabilities summing to {float(pr[c])!r}; "
+                    f"every choice must sum to 1 (within {SUM_TOLERANCE:g})"
+                )
+        else:
+            self._check_sums(sp, cp, pr)
+        object.__setattr__(self, "state_ptr", sp)
+        object.__setattr__(self, "choice_ptr", cp)
+        object.__setattr__(self, "target", _adopt(tg, np.int64))
+        object.__setattr__(self, "probability", _adopt(pr, np.float64))
+
+    @staticmethod
+    def _check_sums(sp: np.ndarray, cp: np.ndarray, pr: np.ndarray) -> None:
         if not ((pr > 0) & (pr <= 1)).all():  # also catches NaN
-            bad = ~((pr > 0) & (pr <= 1))
-            i = int(np.flatnonzero(bad)[0])
+            i = int(np.flatnonzero(~((pr > 0) & (pr <= 1)))[0])
             raise ExportError(f"ExplicitModel: branch {i} has probability {float(pr[i])!r}; probabilities must lie in (0, 1]")
-        # one branch per choice (every game graph): the sums are the probabilities themselves
-        sums = pr if b == cp.size - 1 else np.add.reduceat(pr, cp[:-1])
+        sums = np.add.reduceat(pr, cp[:-1])
         off = np.abs(sums - 1.0) > SUM_TOLERANCE
         if off.any():
             c = int(np.flatnonzero(off)[0])
@@ -249,10 +270,6 @@ class ExplicitModel:
                 f"ExplicitModel: choice {c} (state {s}) has probabilities summing to {float(sums[c])!r}; "
                 f"every choice must sum to 1 (within {SUM_TOLERANCE:g})"
             )
-        object.__setattr__(self, "state_ptr", sp)
-        object.__setattr__(self, "choice_ptr", cp)
-        object.__setattr__(self, "target", _adopt(tg, np.int64))
-        object.__setattr__(self, "probability", _adopt(pr, np.float64))
 
     def _check_labels(self, n: int) -> None:
         names = _names("label", self.label_names, reserved=RESERVED_LABELS)

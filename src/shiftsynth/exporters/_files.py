@@ -35,7 +35,7 @@ def write_chunks(path, chunks: Iterable[bytes | str]) -> Path:
 
     def fill(fh):
         for c in chunks:
-            fh.write(c.encode("ascii") if isinstance(c, str) else c)
+            fh.write(c.encode("utf-8") if isinstance(c, str) else c)
 
     return atomic_file(path, fill)
 

@@ -143,9 +143,9 @@ def generate_drn(model: ExplicitModel, *, labels: Labels = "all") -> Iterator[st
         For a game, or an unknown ``labels``.
     """
     head, body = _chunks(model, labels)
-    yield head.decode("ascii")
+    yield head.decode("utf-8")
     for chunk in body:
-        yield chunk.decode("ascii")
+        yield chunk.decode("utf-8")
 
 
 def write_drn(model: ExplicitModel, path, *, labels: Labels = "all") -> Path:

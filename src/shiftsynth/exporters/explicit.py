@@ -174,7 +174,7 @@ def _trew(model: ExplicitModel, name: str, prism: bool) -> Iterator[bytes]:
 
 def _decode(gen: Iterator[bytes]) -> Iterator[str]:
     for b in gen:
-        yield b.decode("ascii")
+        yield b.decode("utf-8")
 
 
 def _files(model: ExplicitModel, base: str, flavour: Flavour) -> dict[str, Iterator[bytes]]:

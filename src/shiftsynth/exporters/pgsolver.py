@@ -104,7 +104,7 @@ def generate_pgsolver(model: ExplicitModel, *, names: bool = False) -> Iterator[
     check_pgsolver(model)
     yield f"parity {model.n_states - 1};\n"
     for chunk in _chunks(model, names):
-        yield chunk.decode("ascii")
+        yield chunk.decode("utf-8")
 
 
 def write_pgsolver(model: ExplicitModel, path, *, names: bool = False) -> Path:

@@ -318,7 +318,7 @@ def generate_prism(model: ExplicitModel, *, encoding: Encoding = "auto") -> Iter
         See :func:`check_prism`.
     """
     for chunk in _chunks(model, encoding):
-        yield chunk.decode("ascii")
+        yield chunk.decode("utf-8")
 
 
 def write_prism(model: ExplicitModel, path, *, encoding: Encoding = "auto") -> Path:

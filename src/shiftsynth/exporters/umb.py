@@ -61,8 +61,14 @@ def _bits(mask: np.ndarray) -> np.ndarray:
 
 
 def _le(a: np.ndarray, dtype) -> np.ndarray:
-    """``a`` as a contiguous little-endian array of ``dtype`` (no copy when it already is one)."""
-    return np.ascontiguousarray(a, dtype=np.dtype(dtype).newbyteorder("<"))
+    """``a`` as a little-endian array of ``dtype`` (no copy when it already is one; broadcast views stay views)."""
+    dt = np.dtype(dtype).newbyteorder("<")
+    if a.dtype == dt and a.ndim == 1 and a.strides == (0,):
+        return a  # e.g. probabilities that are all 1: written in chunks by _tar
+    same_size_int = a.dtype.kind in "iu" and dt.kind in "iu" and a.dtype.itemsize == dt.itemsize and a.dtype.isnative
+    if same_size_int and a.flags.c_contiguous and np.little_endian:
+        return a.view(dt)  # the model's indices are validated non-negative: reinterpret, do not copy
+    return np.ascontiguousarray(a, dtype=dt)
 
 
 def umb_index(model: ExplicitModel, *, tool: str = "shiftsynth") -> dict:
@@ -142,18 +148,32 @@ class _Deflate:
         self.fh.write(self.z.flush())
 
 
+def _pieces(data, step: int = 1 << 26):
+    """The bytes of ``data`` in pieces of at most ``step`` bytes (views; broadcast arrays through one buffer)."""
+    if isinstance(data, np.ndarray) and not data.flags.c_contiguous:
+        k = max(step // data.itemsize, 1)
+        buf = np.empty(min(k, data.size), data.dtype)
+        for i in range(0, data.size, k):
+            part = buf[: min(k, data.size - i)]
+            np.copyto(part, data[i : i + k])
+            yield memoryview(part).cast("B")
+        return
+    view = memoryview(data).cast("B")
+    for i in range(0, view.nbytes, step):
+        yield view[i : i + step]
+
+
 def _tar(members, sink) -> None:
     """Write a ustar archive of ``(name, contents)`` members to ``sink`` (headers, data, padding)."""
     for name, data in members:
-        view = memoryview(data).cast("B")
+        size = data.nbytes if isinstance(data, np.ndarray) else len(data)
         info = tarfile.TarInfo(name)
-        info.size, info.mode = view.nbytes, 0o644
+        info.size, info.mode = size, 0o644
         sink.write(info.tobuf(format=tarfile.USTAR_FORMAT))
-        step = 1 << 26
-        for i in range(0, view.nbytes, step):
-            sink.write(view[i : i + step])
-        if view.nbytes % 512:
-            sink.write(b"\0" * (512 - view.nbytes % 512))
+        for piece in _pieces(data):
+            sink.write(piece)
+        if size % 512:
+            sink.write(b"\0" * (512 - size % 512))
     sink.write(b"\0" * 1024)
 
 

@@ -115,6 +115,11 @@ def _ro(a: np.ndarray) -> np.ndarray:
     return a
 
 
+def _ones(n: int) -> np.ndarray:
+    """``n`` probabilities 1.0 as a read-only broadcast view (no memory per branch)."""
+    return _ro(np.broadcast_to(np.ones(1), (n,)))
+
+
 def _digits(x: np.ndarray, L: int, N: int) -> np.ndarray:
     """Digits ``u_1 .. u_N`` (oldest first) of big-endian shift states, shape (len(x), N)."""
     dt = np.int8 if L <= 127 else np.int32
@@ -167,7 +172,7 @@ def abstraction_model(ab: Abstraction, *, valuations: bool = True, prefer: np.nd
             state_ptr=_ro(np.arange(0, n_x * L + 1, L, dtype=np.int64)),
             choice_ptr=_ro(np.arange(n_x * L + 1, dtype=np.int64)),
             target=_ro(succ.reshape(-1)),
-            probability=_ro(np.ones(n_x * L)),
+            probability=_ones(n_x * L),
             initial=_ro(np.ones(n_x, bool)),
             state_labels=_ro(labels),
             choice_action=_ro(np.tile(np.arange(L, dtype=np.int32), n_x)),
@@ -195,7 +200,7 @@ def abstraction_model(ab: Abstraction, *, valuations: bool = True, prefer: np.nd
         state_ptr=np.concatenate([ctrl_ptr, env_ptr]),
         choice_ptr=np.arange(n_x * C + n_env * E + 1, dtype=np.int64),
         target=np.concatenate([(n_x + x[:, None] * C + np.arange(C)).reshape(-1), succ.reshape(-1)]),
-        probability=np.ones(n_x * C + n_env * E),
+        probability=_ones(n_x * C + n_env * E),
         initial=np.concatenate([np.ones(n_x, bool), np.zeros(n_env, bool)]),
         state_labels=np.concatenate([labels, labels[x_env]]),
         choice_action=np.concatenate([np.tile(np.arange(C), n_x), C + np.tile(np.arange(E), n_env)]).astype(np.int32),
@@ -267,28 +272,32 @@ def _first(values: np.ndarray, scratch: np.ndarray) -> np.ndarray:
 
 
 def _reachable_edges(arena) -> np.ndarray:
-    """Sorted flat indices ``q n_x + x'`` of the product edges reachable from ``(q_0, x)``, every ``x``."""
+    """Bitmap over flat indices ``q n_x + x'`` of the product edges reachable from ``(q_0, x)``, every ``x``.
+
+    Edges come in blocks of ``L``: the edges out of a product state ``(t, x)`` are
+    ``t n_x + (x mod L^(N-1)) L + a`` for every letter ``a``, the same block for
+    every ``x`` with the same suffix. The initial states enter every ``x'``.
+    """
     n_q, n_x, L = arena.n_q, arena.n_x, arena.L
     R = n_x // L
     ell = arena.ell.astype(np.int64)
     delta = arena.delta_kept.astype(np.int64)
     seen_p = np.zeros(n_q * n_x, bool)
     seen_e = np.zeros(n_q * n_x, bool)
-    scratch = np.empty(n_q * n_x, np.int64 if n_q * n_x * L >= 2**31 else np.int32)
-    front = arena.initial_q * n_x + np.arange(n_x, dtype=np.int64)
-    seen_p[front] = True
+    scratch = np.empty(n_q * n_x, np.int64 if n_q * n_x >= 2**31 else np.int32)
     letters = np.arange(L, dtype=np.int64)
-    while front.size:
-        q, x = np.divmod(front, n_x)
-        e = ((q * n_x + (x % R) * L)[:, None] + letters).reshape(-1)
-        e = _first(e[~seen_e[e]], scratch)
-        seen_e[e] = True
+    e = arena.initial_q * n_x + np.arange(n_x, dtype=np.int64)
+    seen_e[e] = True
+    while e.size:
         qe, xe = np.divmod(e, n_x)
         p = delta[qe, ell[xe]] * n_x + xe
         p = _first(p[~seen_p[p]], scratch)
         seen_p[p] = True
-        front = p
-    return np.flatnonzero(seen_e)
+        base = p - p % n_x + (p % R) * L  # (p % n_x) % R == p % R, as R divides n_x
+        base = _first(base[~seen_e[base]], scratch)  # blocks are marked whole, so the first edge tells
+        e = (base[:, None] + letters).reshape(-1)
+        seen_e[e] = True
+    return seen_e
 
 
 def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None = None, game: bool = False) -> BuiltModel:
@@ -319,14 +328,20 @@ def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None =
     aut = arena.aut
     n_q, n_x, L, C, E, N = arena.n_q, arena.n_x, arena.L, arena.C, arena.E, arena.N
     R = n_x // L
-    edges = _reachable_edges(arena)
-    n_e = edges.size
+    reach = _reachable_edges(arena)
+    per_row = reach.reshape(n_q, n_x).sum(axis=1)
+    n_e = int(per_row.sum())
     _check_size(n_e * L + (n_e * C if E > 1 else 0), "product_model")
-    qe, xe = np.divmod(edges, n_x)
-    le = arena.ell.astype(np.int64)[xe]
-    te = arena.delta_kept.astype(np.int64)[qe, le]
-    marks = np.asarray(aut.marks)[arena.q_index][qe, le].astype(np.uint64)
-    prio = None if aut.priority is None else np.asarray(aut.priority)[arena.q_index][qe, le]
+    edges = np.flatnonzero(reach)
+    qe = np.repeat(np.arange(n_q, dtype=np.int64), per_row)
+    xe = edges - qe * n_x
+    n_letters = arena.delta_kept.shape[1]
+    tr = qe * n_letters + arena.ell.astype(np.int64)[xe]  # automaton transition (q, ell[x'])
+    del edges
+    te = arena.delta_kept.astype(np.int64).reshape(-1)[tr]
+    marks = np.asarray(aut.marks, np.uint64)[arena.q_index].reshape(-1)[tr]
+    prio = None if aut.priority is None else np.asarray(aut.priority)[arena.q_index].reshape(-1)[tr]
+    del tr
     rej = np.asarray(arena.rejecting, bool)[te]
     kind, k = aut.kind, aut.n_sets
     pris = () if prio is None else tuple(int(p) for p in np.unique(prio))
@@ -339,15 +354,14 @@ def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None =
     else:
         bits = (marks & np.uint64((1 << k) - 1)) | (rej.astype(np.uint64) << np.uint64(k))
     priority = _parity_priority(kind, k, marks, prio, rej)
-    idmap = np.full(n_q * n_x, -1, np.int64 if n_e >= 2**31 else np.int32)
-    idmap[edges] = np.arange(n_e, dtype=idmap.dtype)
-    base = te * n_x + (xe % R) * L
-    succ = np.empty((n_e, L), np.int64)
-    for a in range(L):
-        succ[:, a] = idmap[base + a]
-    del idmap, base
-    succ = succ.reshape(-1)
-    assert succ.min(initial=0) >= 0, "successor of a reachable edge must be reachable"
+    # ids are ranks among the reachable edges; edges are reachable in whole blocks of L (the successors
+    # of one product state), so the id of a block's first edge is L times the reachable blocks before it
+    blocks = reach.reshape(-1, L)[:, 0]
+    del reach
+    before = np.cumsum(blocks, dtype=np.int64 if n_e >= 2**31 else np.int32)
+    first = (before[te * (n_x // L) + xe % R].astype(np.int64) - 1) * L
+    del before, blocks
+    succ = (first[:, None] + np.arange(L, dtype=np.int64)).reshape(-1)
     initial = qe == arena.initial_q
     ctrl, env = _action_names(arena.ab)
     title = f"product of a {L}^{N}-state shift abstraction with a {kind} automaton ({n_q} states kept)"
@@ -361,7 +375,7 @@ def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None =
             state_ptr=_ro(np.arange(0, n_e * L + 1, L, dtype=np.int64)),
             choice_ptr=_ro(np.arange(n_e * L + 1, dtype=np.int64)),
             target=_ro(succ),
-            probability=_ro(np.ones(n_e * L)),
+            probability=_ones(n_e * L),
             initial=_ro(initial),
             label_names=names,
             state_labels=_ro(bits),
@@ -373,7 +387,7 @@ def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None =
             **val,
         )
         return BuiltModel(model, "product", _ro(te), _ro(xe), _ro(np.full(n_e, -1, np.int16)), kind, k)
-    return _product_game(arena, edges, qe, te, xe, bits, names, priority, initial, succ, ctrl, env, title, valuations, prefer)
+    return _product_game(arena, qe, te, xe, bits, names, priority, initial, succ, ctrl, env, title, valuations, prefer)
 
 
 def _product_valuations(arena, qe, te, mode, xe) -> dict:
@@ -389,12 +403,12 @@ def _product_valuations(arena, qe, te, mode, xe) -> dict:
     return {"variables": (*names, *(f"u{i + 1}" for i in range(arena.N))), "valuations": np.hstack([head, dig.astype(dt)])}
 
 
-def _product_game(arena, edges, qe, te, xe, bits, names, priority, initial, succ, ctrl, env, title, valuations, prefer):
+def _product_game(arena, qe, te, xe, bits, names, priority, initial, succ, ctrl, env, title, valuations, prefer):
     """Edge states (controller) -> environment states (t, x', c) -> edge states."""
     n_q, n_x, C, E = arena.n_q, arena.n_x, arena.C, arena.E
     if not env:
         env = ("env_move",) if "env" in ctrl else ("env",)
-    n_e = edges.size
+    n_e = qe.size
     entered = np.zeros(n_q * n_x, bool)
     entered[te * n_x + xe] = True
     keys = np.flatnonzero(entered)  # product states (t, x') entered by some edge
@@ -426,7 +440,7 @@ def _product_game(arena, edges, qe, te, xe, bits, names, priority, initial, succ
         state_ptr=np.concatenate([np.arange(n_e + 1, dtype=np.int64) * C, n_e * C + np.arange(1, n_env + 1, dtype=np.int64) * E]),
         choice_ptr=np.arange(n_e * C + n_env * E + 1, dtype=np.int64),
         target=np.concatenate([env_of_edge.reshape(-1), env_succ]),
-        probability=np.ones(n_e * C + n_env * E),
+        probability=_ones(n_e * C + n_env * E),
         initial=np.concatenate([initial, np.zeros(n_env, bool)]),
         label_names=names,
         state_labels=state_labels,
