@@ -18,7 +18,6 @@ from shiftsynth.cli.main import main
 from shiftsynth.specs import translate
 
 SPEC = str(EXAMPLES / "traffic_noisefree.toml")  # generalized Büchi (two sets), fast at small N
-SAFETY = str(EXAMPLES / "traffic_discrete.toml")
 GAME = str(Path(__file__).resolve().parent / "data" / "adversarial.toml")
 storm = pytest.mark.skipif(not has_module("stormpy"), reason="stormpy is not installed")
 
@@ -76,7 +75,7 @@ def test_export_winning_label_matches_synthesize(tmp_path):
 
 
 def test_export_pgsolver_of_a_safety_product(tmp_path):
-    doc = _export(tmp_path, "pgsolver", spec=SAFETY)
+    doc = _export(tmp_path, "pgsolver", "-f", "G safe")
     text = (tmp_path / "product.pg").read_text().splitlines()
     assert text[0] == f"parity {doc['states'] - 1};" and len(text) == doc["states"] + 1
     assert {line.split()[1] for line in text[1:]} <= {"0", "1"}  # safety: rej 1, else 0

@@ -149,3 +149,22 @@ def test_random_games_are_sandwiched_by_the_relaxations(tmp_path, seed):
     records = verify(syn, ["umb"], tmp_path, text)
     assert [r["check"] for r in records] == ["product-cooperative", "product-demonic", "game-structure"]
     assert all(r["agree"] for r in records), (text, records)
+
+
+@pytest.mark.parametrize(
+    ("what", "spec"), [("abstraction", DATA / "adversarial.toml"), ("game", DATA / "adversarial.toml"), ("game", EXAMPLES / "traffic_noisefree.toml")]
+)
+def test_prism_language_games_load_with_their_players(tmp_path, what, spec):
+    """The PRISM-language SMG exports build in Storm: every action in one player block, turn-based."""
+    rc = main(["export", str(spec), "--N", "2", "--format", "prism", "--what", what, "--out", str(tmp_path)])
+    assert rc == 0
+    from shiftsynth.cli.abstract import abstract_from
+    from shiftsynth.cli.common import prepare
+    from shiftsynth.cli.export import build_model
+    from shiftsynth.cli.pipeline import automaton_for
+
+    prep = prepare(str(spec), SimpleNamespace(N=2, epsilon=None))
+    bm = build_model(what, abstract_from(prep).abstraction, automaton_for(prep.spec), valuations=False)
+    sm, ours, _ = load(tmp_path / f"{what}.prism", "prism", bm.model)
+    assert sm.model_type.name == "SMG" and sm.nr_states == bm.model.n_states
+    assert [sm.get_player_of_state(i) for i in range(sm.nr_states)] == bm.model.player[ours].tolist()

@@ -280,20 +280,26 @@ def _reachable_edges(arena) -> np.ndarray:
     """
     n_q, n_x, L = arena.n_q, arena.n_x, arena.L
     R = n_x // L
-    ell = arena.ell.astype(np.int64)
-    delta = arena.delta_kept.astype(np.int64)
+    it = np.int32 if n_q * n_x < 2**31 else np.int64  # flat indices; int32 halves the memory traffic
+    ell = arena.ell.astype(it)
+    delta = arena.delta_kept.astype(it)
     seen_p = np.zeros(n_q * n_x, bool)
     seen_e = np.zeros(n_q * n_x, bool)
-    scratch = np.empty(n_q * n_x, np.int64 if n_q * n_x >= 2**31 else np.int32)
-    letters = np.arange(L, dtype=np.int64)
-    e = arena.initial_q * n_x + np.arange(n_x, dtype=np.int64)
+    scratch = np.empty(n_q * n_x, it)
+    letters = np.arange(L, dtype=it)
+    e = it(arena.initial_q * n_x) + np.arange(n_x, dtype=it)
     seen_e[e] = True
     while e.size:
-        qe, xe = np.divmod(e, n_x)
-        p = delta[qe, ell[xe]] * n_x + xe
+        qe, xe = np.divmod(e, it(n_x))
+        p = delta[qe, ell[xe]]
+        p *= it(n_x)
+        p += xe
+        del qe, xe
         p = _first(p[~seen_p[p]], scratch)
         seen_p[p] = True
-        base = p - p % n_x + (p % R) * L  # (p % n_x) % R == p % R, as R divides n_x
+        base = p % it(R)  # (p % n_x) % R == p % R, as R divides n_x
+        base *= it(L)
+        base += p - p % it(n_x)
         base = _first(base[~seen_e[base]], scratch)  # blocks are marked whole, so the first edge tells
         e = (base[:, None] + letters).reshape(-1)
         seen_e[e] = True
@@ -332,36 +338,47 @@ def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None =
     per_row = reach.reshape(n_q, n_x).sum(axis=1)
     n_e = int(per_row.sum())
     _check_size(n_e * L + (n_e * C if E > 1 else 0), "product_model")
-    edges = np.flatnonzero(reach)
-    qe = np.repeat(np.arange(n_q, dtype=np.int64), per_row)
-    xe = edges - qe * n_x
+    small = np.int32 if n_q * max(n_x, arena.delta_kept.shape[1]) < 2**31 else np.int64
+    qe = np.repeat(np.arange(n_q, dtype=small), per_row)
+    xe = np.flatnonzero(reach)
+    xe -= np.repeat(np.arange(n_q, dtype=np.int64) * n_x, per_row)  # in place: fresh memory is costly at this size
     n_letters = arena.delta_kept.shape[1]
-    tr = qe * n_letters + arena.ell.astype(np.int64)[xe]  # automaton transition (q, ell[x'])
-    del edges
-    te = arena.delta_kept.astype(np.int64).reshape(-1)[tr]
-    marks = np.asarray(aut.marks, np.uint64)[arena.q_index].reshape(-1)[tr]
+    tr = arena.ell.astype(small)[xe]
+    tr += qe * small(n_letters)  # the automaton transition (q, ell[x'])
+    te = arena.delta_kept.astype(small).reshape(-1)[tr]
+    marks = np.asarray(aut.marks, np.uint32)[arena.q_index].reshape(-1)[tr]
     prio = None if aut.priority is None else np.asarray(aut.priority)[arena.q_index].reshape(-1)[tr]
     del tr
     rej = np.asarray(arena.rejecting, bool)[te]
     kind, k = aut.kind, aut.n_sets
     pris = () if prio is None else tuple(int(p) for p in np.unique(prio))
     names = product_labels(kind, k, pris)
+    dt = np.uint8 if len(names) <= 8 else np.uint16 if len(names) <= 16 else np.uint32 if len(names) <= 32 else np.uint64
     if kind == "safety":
-        bits = rej.astype(np.uint64)
+        bits = rej.astype(dt)
     elif kind == "parity":
-        bits = np.uint64(1) << np.searchsorted(pris, prio).astype(np.uint64)
-        bits |= rej.astype(np.uint64) << np.uint64(len(pris))
+        bits = (np.uint64(1) << np.searchsorted(pris, prio).astype(np.uint64)).astype(dt)
+        bits |= rej.astype(dt) << dt(len(pris))
     else:
-        bits = (marks & np.uint64((1 << k) - 1)) | (rej.astype(np.uint64) << np.uint64(k))
+        bits = (marks & np.uint32((1 << k) - 1)).astype(dt)
+        bits |= rej.astype(dt) << dt(k)
     priority = _parity_priority(kind, k, marks, prio, rej)
     # ids are ranks among the reachable edges; edges are reachable in whole blocks of L (the successors
     # of one product state), so the id of a block's first edge is L times the reachable blocks before it
     blocks = reach.reshape(-1, L)[:, 0]
     del reach
     before = np.cumsum(blocks, dtype=np.int64 if n_e >= 2**31 else np.int32)
-    first = (before[te * (n_x // L) + xe % R].astype(np.int64) - 1) * L
-    del before, blocks
-    succ = (first[:, None] + np.arange(L, dtype=np.int64)).reshape(-1)
+    idx = xe % R
+    idx += te.astype(np.int64) * R
+    first = before[idx].astype(np.int64)
+    del before, blocks, idx
+    first -= 1
+    first *= L
+    succ = np.empty((n_e, L), np.int64)
+    for a in range(L):
+        np.add(first, a, out=succ[:, a])
+    del first
+    succ = succ.reshape(-1)
     initial = qe == arena.initial_q
     ctrl, env = _action_names(arena.ab)
     title = f"product of a {L}^{N}-state shift abstraction with a {kind} automaton ({n_q} states kept)"
@@ -386,7 +403,7 @@ def product_model(arena, *, valuations: bool = True, prefer: np.ndarray | None =
             name=title,
             **val,
         )
-        return BuiltModel(model, "product", _ro(te), _ro(xe), _ro(np.full(n_e, -1, np.int16)), kind, k)
+        return BuiltModel(model, "product", _ro(te.astype(np.int64)), _ro(xe), _ro(np.full(n_e, -1, np.int16)), kind, k)
     return _product_game(arena, qe, te, xe, bits, names, priority, initial, succ, ctrl, env, title, valuations, prefer)
 
 
@@ -453,7 +470,7 @@ def _product_game(arena, qe, te, xe, bits, names, priority, initial, succ, ctrl,
         name=title,
         **val,
     )
-    q_row = np.concatenate([te, np.repeat(kt, C)])
+    q_row = np.concatenate([te.astype(np.int64), np.repeat(kt, C)])
     x = np.concatenate([xe, np.repeat(kx, C)])
     mode = np.concatenate([np.full(n_e, -1), mode_env]).astype(np.int16)
     return BuiltModel(model, "product", q_row, x, mode, arena.aut.kind, arena.aut.n_sets)
