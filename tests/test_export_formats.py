@@ -366,3 +366,42 @@ def test_large_chunked_output_equals_one_chunk(monkeypatch):
     monkeypatch.setattr(_text.chunks, "__defaults__", (None, 97))
     small = "".join(generate_drn(m)), "".join(generate_prism(m, encoding="choices")), _files(m)["model.tra"]
     assert full == small
+
+
+# -- a model broken after construction is refused before any file appears -----------------------
+def _broken(kind: str):
+    m = tiny_mdp()
+    if kind == "substochastic":
+        object.__setattr__(m, "probability", np.array([0.6, 0.3, 0.9, 0.1, 1, 0.5, 0.5, 1, 1]))
+    elif kind == "deadlock":
+        object.__setattr__(m, "state_ptr", np.array([0, 2, 4, 6, 6]))
+    else:
+        object.__setattr__(m, "initial", np.zeros(4, bool))
+    return m
+
+
+@pytest.mark.parametrize("kind", ["substochastic", "deadlock", "no-init"])
+@pytest.mark.parametrize("writer", ["umb", "drn", "prism", "pgsolver", "explicit"])
+def test_writers_refuse_a_broken_model_before_writing(tmp_path, kind, writer):
+    m = _broken(kind)
+    calls = {
+        "umb": lambda: write_umb(m, tmp_path / "m.umb"),
+        "drn": lambda: write_drn(m, tmp_path / "m.drn"),
+        "prism": lambda: write_prism(m, tmp_path / "m.prism"),
+        "pgsolver": lambda: write_pgsolver(m, tmp_path / "m.pg"),
+        "explicit": lambda: write_explicit(m, tmp_path, base="m"),
+    }
+    message = {
+        "substochastic": r"choice 0 \(state 0\) has probabilities summing to 0\.8999",
+        "deadlock": "state 3 has no choice",
+        "no-init": "no initial state",
+    }[kind]
+    with pytest.raises(ExportError, match=message):
+        calls[writer]()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_writers_refuse_other_objects(tmp_path):
+    with pytest.raises(ExportError, match="exporters write an ExplicitModel; got dict"):
+        write_umb({"states": 3}, tmp_path / "m.umb")
+    assert list(tmp_path.iterdir()) == []

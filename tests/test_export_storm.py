@@ -115,9 +115,13 @@ def test_adversarial_spec_is_sandwiched_and_loaded_as_a_game():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("spec", sorted(p.name for p in EXAMPLES.glob("*.toml")))
-def test_every_example_at_its_own_N_agrees_with_storm(spec):
-    rc, doc = _verify_json(str(EXAMPLES / spec))
-    assert rc == 0 and doc["agree"]
+def test_every_example_near_its_own_N_agrees_with_storm(spec):
+    """At the spec's N, capped at 12 (the full 3^14 traffic product takes minutes in Storm: bench/export.py)."""
+    from shiftsynth.specs.loader import load_spec
+
+    n = load_spec(EXAMPLES / spec).abstraction.N
+    rc, doc = _verify_json(str(EXAMPLES / spec), *(["--N", "12"] if n is None or n > 12 else []))
+    assert rc == 0 and doc["agree"], [c for c in doc["checks"] if not c.get("agree", True)]
 
 
 # -- random small problems --------------------------------------------------------------------------
@@ -168,3 +172,17 @@ def test_prism_language_games_load_with_their_players(tmp_path, what, spec):
     sm, ours, _ = load(tmp_path / f"{what}.prism", "prism", bm.model)
     assert sm.model_type.name == "SMG" and sm.nr_states == bm.model.n_states
     assert [sm.get_player_of_state(i) for i in range(sm.nr_states)] == bm.model.player[ours].tolist()
+
+
+def test_prism_explicit_transitions_read_by_storm_with_its_model_hint(tmp_path):
+    """FORMATS.md 2.3: Storm reads the body of PRISM's .tra once the header is replaced by 'mdp'."""
+    import stormpy
+
+    write_explicit(tiny_mdp(), tmp_path, base="p")
+    write_explicit(tiny_mdp(), tmp_path, base="s", flavour="storm")
+    body = (tmp_path / "p.tra").read_text().splitlines()[2:]
+    (tmp_path / "hinted.tra").write_text("mdp\n" + "\n".join(body) + "\n")
+    model = stormpy.build_model_from_explicit(str(tmp_path / "hinted.tra"), str(tmp_path / "s.lab"))
+    for query, want in TINY_MDP_VALUES.items():
+        if not query.startswith("R"):
+            assert _values(model, np.arange(4), query, 4)[0] == pytest.approx(want, abs=1e-9)

@@ -331,6 +331,18 @@ class ExplicitModel:
             out[name] = _adopt(r, np.float64)
         return MappingProxyType(out)
 
+    def validate(self) -> None:
+        """Check every invariant again (writers call this before they create a file).
+
+        Raises
+        ------
+        ExportError, ShapeError
+            As the constructor does.
+        """
+        if not isinstance(self, ExplicitModel):  # pragma: no cover - called as a method
+            raise ExportError(f"expected an ExplicitModel; got {type(self).__name__}")
+        ExplicitModel.__post_init__(self)
+
     # -- sizes and views -------------------------------------------------------------
     @property
     def n_states(self) -> int:

@@ -13,7 +13,18 @@ import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-__all__ = ["atomic_dir", "atomic_file", "write_chunks"]
+__all__ = ["atomic_dir", "atomic_file", "checked", "write_chunks"]
+
+
+def checked(model):
+    """``model`` after re-checking its invariants (an :class:`ExplicitModel` and nothing else)."""
+    from shiftsynth.core.explicit import ExplicitModel
+    from shiftsynth.errors import ExportError
+
+    if not isinstance(model, ExplicitModel):
+        raise ExportError(f"exporters write an ExplicitModel; got {type(model).__name__}")
+    model.validate()
+    return model
 
 
 def atomic_file(path, fill: Callable) -> Path:

@@ -51,7 +51,7 @@ import numpy as np
 
 from shiftsynth.core.explicit import ExplicitModel
 from shiftsynth.errors import ExportError
-from shiftsynth.exporters._files import write_chunks
+from shiftsynth.exporters._files import checked, write_chunks
 from shiftsynth.exporters._text import chunks, floats, interleave, ints, record, render, table
 
 __all__ = ["generate_drn", "write_drn"]
@@ -150,6 +150,7 @@ def generate_drn(model: ExplicitModel, *, labels: Labels = "all") -> Iterator[st
 
 def write_drn(model: ExplicitModel, path, *, labels: Labels = "all") -> Path:
     """Write the DRN file atomically (checks happen before the file is created)."""
+    checked(model)
     head, body = _chunks(model, labels)
     return write_chunks(path, _prepend(head, body))
 

@@ -47,7 +47,7 @@ import numpy as np
 
 from shiftsynth.core.explicit import ExplicitModel
 from shiftsynth.errors import ExportError
-from shiftsynth.exporters._files import atomic_dir
+from shiftsynth.exporters._files import atomic_dir, checked
 from shiftsynth.exporters._text import chunks, floats, ints, record, render, table
 
 __all__ = ["generate_explicit", "write_explicit"]
@@ -222,6 +222,7 @@ def write_explicit(model: ExplicitModel, directory, *, base: str = "model", flav
     -------
     list of Path
     """
+    checked(model)
     directory = Path(directory)
     if not directory.is_dir():
         raise ExportError(f"write_explicit: {str(directory)!r} is not a directory")

@@ -37,7 +37,7 @@ import numpy as np
 
 from shiftsynth.core.explicit import ExplicitModel
 from shiftsynth.errors import ExportError
-from shiftsynth.exporters._files import write_chunks
+from shiftsynth.exporters._files import checked, write_chunks
 from shiftsynth.exporters._text import chunks, interleave, ints, record, render, table
 
 __all__ = ["check_pgsolver", "generate_pgsolver", "write_pgsolver"]
@@ -109,6 +109,7 @@ def generate_pgsolver(model: ExplicitModel, *, names: bool = False) -> Iterator[
 
 def write_pgsolver(model: ExplicitModel, path, *, names: bool = False) -> Path:
     """Write the PGSolver file atomically (checks happen before the file is created)."""
+    checked(model)
     check_pgsolver(model)
     return write_chunks(path, _lines(model, names))
 

@@ -43,7 +43,7 @@ import numpy as np
 
 from shiftsynth.core.explicit import ExplicitModel
 from shiftsynth.errors import ExportError
-from shiftsynth.exporters._files import write_chunks
+from shiftsynth.exporters._files import checked, write_chunks
 from shiftsynth.exporters._text import chunks, floats, fmt_float, interleave, ints, record, render, table
 
 __all__ = ["check_prism", "generate_prism", "set_expression"]
@@ -323,6 +323,7 @@ def generate_prism(model: ExplicitModel, *, encoding: Encoding = "auto") -> Iter
 
 def write_prism(model: ExplicitModel, path, *, encoding: Encoding = "auto") -> Path:
     """Write the PRISM file atomically (checks happen before the file is created)."""
+    checked(model)
     check_prism(model)
     return write_chunks(path, _chunks(model, encoding))
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from shiftsynth.core.explicit import ExplicitModel
 from shiftsynth.errors import ExportError
-from shiftsynth.exporters._files import atomic_file
+from shiftsynth.exporters._files import atomic_file, checked
 
 __all__ = ["generate_umb", "umb_index", "write_umb"]
 
@@ -194,6 +194,7 @@ def write_umb(model: ExplicitModel, path, *, compress: Compress = "gzip", level:
     -------
     Path
     """
+    checked(model)
     if compress not in ("gzip", "none"):
         raise ExportError(f"write_umb: compress must be 'gzip' or 'none'; got {compress!r}")
     if not 1 <= level <= 9:
