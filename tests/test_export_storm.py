@@ -107,6 +107,8 @@ def test_adversarial_spec_is_sandwiched_and_loaded_as_a_game():
         ("product-demonic", "umb"),
         ("product-cooperative", "prism"),
         ("product-demonic", "prism"),
+        ("abstraction-ltl-cooperative", "umb"),
+        ("abstraction-ltl-demonic", "umb"),
         ("game-structure", "umb"),
     ]
     coop = doc["checks"][0]
@@ -151,7 +153,13 @@ def test_random_problems_agree_with_storm(tmp_path, seed):
 def test_random_games_are_sandwiched_by_the_relaxations(tmp_path, seed):
     syn, text = _random_case(seed, adversarial=2)
     records = verify(syn, ["umb"], tmp_path, text)
-    assert [r["check"] for r in records] == ["product-cooperative", "product-demonic", "game-structure"]
+    assert [r["check"] for r in records] == [
+        "product-cooperative",
+        "product-demonic",
+        "abstraction-ltl-cooperative",
+        "abstraction-ltl-demonic",
+        "game-structure",
+    ]
     assert all(r["agree"] for r in records), (text, records)
 
 

@@ -15,10 +15,11 @@ Checks (each exports a model, loads it in stormpy, model-checks, compares):
     the abstraction MDP with our automaton (portable HOA, shifted by one letter)
     through Storm's ``HOA:`` path formulas: product and solver without our product code.
 
-stormpy 2.0 checks no games. With adversarial modes the product is checked as
-the cooperative MDP (every letter chosen by one player) with ``Pmax`` (our
-winning states must be among Storm's) and ``Pmin`` (Storm's must be among
-ours), and the game itself is loaded (UMB) and compared structurally.
+stormpy 2.0 checks no games. With adversarial modes the product and the
+abstraction are checked as the cooperative MDP (every letter chosen by one
+player) with ``Pmax`` (our winning states must be among Storm's) and ``Pmin``
+(Storm's must be among ours), and the game itself is loaded (UMB) and
+compared structurally.
 """
 
 from __future__ import annotations
@@ -100,8 +101,8 @@ def _compare(
     }
 
 
-def _run_check(name, bm, fmt, query, ours, workdir, base, relation="equal", describe=None):
-    """Export ``bm.model`` as ``fmt``, load, check ``query``; compare probability-1 states with ``ours``."""
+def _run_check(name, bm, fmt, query, ours, workdir, base, relation="equal", describe=None, cache=None):
+    """Export ``bm.model`` as ``fmt`` (once per ``base``), load, check ``query``; compare probability-1 states with ``ours``."""
     model = bm.model
     limit = SIZE_LIMITS[fmt]
     if limit is not None and model.n_states > limit:
@@ -110,11 +111,15 @@ def _run_check(name, bm, fmt, query, ours, workdir, base, relation="equal", desc
     if fmt == "prism" and PRISM_INITIAL_LIMIT < n_init < model.n_states:
         why = "Storm enumerates init ... endinit with an SMT solver, in time quadratic in the number of initial states"
         return {"check": name, "format": fmt, "skipped": f"{n_init:,} initial states (limit {PRISM_INITIAL_LIMIT:,}): {why}; use umb"}
-    t0 = time.perf_counter()
-    path = write_for_storm(model, fmt, workdir, f"{base}_{fmt}")
-    t_write = time.perf_counter() - t0
+    cache = {} if cache is None else cache
+    key = (base, fmt)
     try:
-        sm, storm_to_ours, t_load = load(path, fmt, model)
+        if key not in cache:
+            t0 = time.perf_counter()
+            path = write_for_storm(model, fmt, workdir, f"{base}_{fmt}")
+            t_write = time.perf_counter() - t0
+            cache[key] = (*load(path, fmt, model), t_write)
+        sm, storm_to_ours, t_load, t_write = cache[key]
         values_storm, t_check = check(sm, query)
     except RuntimeError as err:  # Storm's own failures (e.g. its HOA reader on some of Spot's automata)
         return {"check": name, "format": fmt, "query": query, "agree": False, "error": f"Storm failed: {err}"}
@@ -177,9 +182,10 @@ def verify(syn, formats, workdir: Path, formula_text: str) -> list[dict]:
     objective = product_objective(bm.objective, bm.n_sets, pris)
     ours = win[bm.q_row, bm.x]
     describe = _describe_product(bm, q_index)
+    cache: dict = {}
     for fmt in formats:
         if not game:
-            rec = _run_check("product", bm, fmt, f"Pmax=? [ {objective} ]", ours, workdir, "product", describe=describe)
+            rec = _run_check("product", bm, fmt, f"Pmax=? [ {objective} ]", ours, workdir, "product", describe=describe, cache=cache)
             if "values" in rec:
                 init = _initial_from_edges(bm, rec["values"], ab.n_states, L, C, E)
                 bad = np.flatnonzero(init != np.asarray(sol.initial_win))
@@ -187,19 +193,23 @@ def verify(syn, formats, workdir: Path, formula_text: str) -> list[dict]:
                 rec["agree"] = rec["agree"] and bad.size == 0
             records.append(rec)
         else:
-            records.append(_run_check("product-cooperative", bm, fmt, f"Pmax=? [ {objective} ]", ours, workdir, "coop", "subset", describe))
-            records.append(_run_check("product-demonic", bm, fmt, f"Pmin=? [ {objective} ]", ours, workdir, "coop", "superset", describe))
+            for name, op, rel in (("cooperative", "Pmax", "subset"), ("demonic", "Pmin", "superset")):
+                q = f"{op}=? [ {objective} ]"
+                records.append(_run_check(f"product-{name}", bm, fmt, q, ours, workdir, "coop", rel, describe, cache))
     phi = prism_formula(parse_formula(formula_text, ab.prop_names))
+    am = build_model("abstraction", coop, aut, valuations=False)
+    ours_init = np.asarray(sol.initial_win)
     if not game:
-        am = build_model("abstraction", ab, aut, valuations=False)
-        ours_init = np.asarray(sol.initial_win)
-        records.append(_run_check("abstraction-ltl", am, "umb", f"Pmax=? [ X ({phi}) ]", ours_init, workdir, "abstraction"))
+        records.append(_run_check("abstraction-ltl", am, "umb", f"Pmax=? [ X ({phi}) ]", ours_init, workdir, "abstraction", cache=cache))
         hoa = workdir / "automaton_shifted.hoa"
         write_hoa(shifted_automaton(aut), hoa)
         pairs = ", ".join(f'"{p}" -> "{p}"' for p in aut.prop_names)
         q = f'Pmax=? [ HOA: {{ "{hoa.resolve()}", {pairs} }} ]'
-        records.append(_run_check("abstraction-hoa", am, "umb", q, ours_init, workdir, "abstraction"))
+        records.append(_run_check("abstraction-hoa", am, "umb", q, ours_init, workdir, "abstraction", cache=cache))
     else:
+        for name, op, rel in (("cooperative", "Pmax", "subset"), ("demonic", "Pmin", "superset")):
+            q = f"{op}=? [ X ({phi}) ]"
+            records.append(_run_check(f"abstraction-ltl-{name}", am, "umb", q, ours_init, workdir, "abstraction", rel, cache=cache))
         records.append(_game_structure(ab, aut, workdir))
     for r in records:
         r.pop("values", None)
