@@ -25,13 +25,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from shiftsynth.cli.abstract import abstract_from  # noqa: E402
-from shiftsynth.cli.common import prepare  # noqa: E402
-from shiftsynth.cli.pipeline import automaton_for  # noqa: E402
-from shiftsynth.exporters.umb import write_umb  # noqa: E402
-from shiftsynth.solvers.models import product_model, product_objective  # noqa: E402
-from shiftsynth.solvers.product import ShiftProductArena  # noqa: E402
-from shiftsynth.solvers.synthesis import solve_only  # noqa: E402
+from shiftsynth.cli.abstract import abstract_from
+from shiftsynth.cli.common import prepare
+from shiftsynth.cli.pipeline import automaton_for
+from shiftsynth.exporters.umb import write_umb
+from shiftsynth.solvers.models import product_model, product_objective
+from shiftsynth.solvers.product import ShiftProductArena
+from shiftsynth.solvers.synthesis import solve_only
 
 
 def _status(key: str) -> int:

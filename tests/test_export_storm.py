@@ -21,6 +21,7 @@ from shiftsynth.exporters.explicit import write_explicit
 from shiftsynth.exporters.prism import write_prism
 from shiftsynth.exporters.umb import write_umb
 from shiftsynth.solvers.synthesis import synthesize
+from shiftsynth.specs.loader import load_spec
 
 pytestmark = [pytest.mark.storm, pytest.mark.skipif(not has_module("stormpy"), reason="stormpy is not installed")]
 DATA = Path(__file__).resolve().parent / "data"
@@ -93,8 +94,15 @@ def test_every_example_agrees_with_storm_in_every_format(spec):
     rc, doc = _verify_json(str(EXAMPLES / spec), "--N", "4", "--format", "all")
     checks = {(c["check"], c["format"]): c for c in doc["checks"]}
     assert rc == 0 and doc["agree"], [c for c in doc["checks"] if not c.get("agree", True)]
-    assert {("product", f) for f in ("umb", "drn", "prism", "explicit")} | {("abstraction-ltl", "umb"), ("abstraction-hoa", "umb")} == set(checks)
     assert not any("skipped" in c or "error" in c for c in doc["checks"])
+    if load_spec(EXAMPLES / spec).inputs.n_adversarial:
+        # a game: Storm checks the cooperative and demonic MDPs around our region; the game loads as an SMG
+        fmts = ("umb", "drn", "prism", "explicit")
+        want = {(f"product-{side}", f) for side in ("cooperative", "demonic") for f in fmts}
+        want |= {("abstraction-ltl-cooperative", "umb"), ("abstraction-ltl-demonic", "umb"), ("game-structure", "umb")}
+        assert want == set(checks)
+        return
+    assert {("product", f) for f in ("umb", "drn", "prism", "explicit")} | {("abstraction-ltl", "umb"), ("abstraction-hoa", "umb")} == set(checks)
     assert checks[("product", "umb")]["initial_states_agree"]
 
 
