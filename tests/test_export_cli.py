@@ -81,6 +81,15 @@ def test_export_pgsolver_of_a_safety_product(tmp_path):
     assert {line.split()[1] for line in text[1:]} <= {"0", "1"}  # safety: rej 1, else 0
 
 
+def test_export_pgsolver_degeneralizes_the_traffic_requirement(tmp_path):
+    # the paper's requirement has two Büchi sets; the parity game uses the level-counter Büchi automaton
+    doc = _export(tmp_path, "pgsolver")
+    assert doc["degeneralized"]["states_before"] == 17 and doc["degeneralized"]["states_after"] > 17
+    text = (tmp_path / "product.pg").read_text().splitlines()
+    assert text[0] == f"parity {doc['states'] - 1};" and len(text) == doc["states"] + 1
+    assert {line.split()[1] for line in text[1:]} <= {"1", "2"}  # Büchi: accepting 2, else 1
+
+
 def test_export_game_pgsolver_has_both_owners(tmp_path):
     _export(tmp_path, "pgsolver", "--what", "game", spec=GAME)
     owners = {line.split()[2] for line in (tmp_path / "game.pg").read_text().splitlines()[1:]}
@@ -109,7 +118,6 @@ def test_shifted_automaton_ignores_the_first_letter():
         (["--format", "pgsolver", "--what", "abstraction"], "a PGSolver game needs acceptance priorities"),
         (["--format", "hoa", "--what", "product"], "--format hoa writes the automaton; --what product cannot be written as HOA"),
         (["--format", "umb", "--what", "automaton"], "the automaton is exported as HOA only"),
-        (["--format", "pgsolver"], "a PGSolver game needs priorities; the model has none"),
     ],
 )
 def test_export_refuses_combinations_that_do_not_exist(tmp_path, argv, message):

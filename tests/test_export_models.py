@@ -23,6 +23,7 @@ from shiftsynth.solvers.explicit import explicit_from_product
 from shiftsynth.solvers.models import abstraction_model, product_model
 from shiftsynth.solvers.product import ShiftProductArena
 from shiftsynth.solvers.synthesis import synthesize
+from shiftsynth.specs.acceptance import degeneralize
 
 
 # -- independent references -------------------------------------------------------------------
@@ -154,11 +155,23 @@ def test_product_model_agrees_with_an_independent_reference(seed):
     assert np.array_equal(ours, ref), (text, aut.kind)
 
 
+def _parity_form(ab, aut):
+    """The automaton, degeneralized when it has several Büchi sets (as ``export --format pgsolver`` does).
+
+    The degeneralized automaton must give the same initial winning shift states as the original.
+    """
+    if aut.kind != "generalized-buchi" or aut.n_sets <= 1:
+        return aut
+    deg = degeneralize(aut)
+    assert deg.kind == "buchi" and deg.n_states <= aut.n_states * aut.n_sets
+    assert np.array_equal(synthesize(ab, deg).initial_win, synthesize(ab, aut).initial_win)
+    return deg
+
+
 @pytest.mark.parametrize("seed", range(25))
 def test_game_models_agree_with_zielonka_on_the_exported_parity_game(seed):
     ab, aut, text = _problem(seed, adversarial=2)
-    if aut.kind == "generalized-buchi" and aut.n_sets > 1:
-        pytest.skip("no parity form (generalized Büchi with several sets)")
+    aut = _parity_form(ab, aut)
     sol = synthesize(ab, aut)
     bm = product_model(ShiftProductArena(ab, aut))
     m = bm.model
@@ -171,8 +184,7 @@ def test_game_models_agree_with_zielonka_on_the_exported_parity_game(seed):
 @pytest.mark.parametrize("seed", range(10))
 def test_controller_only_game_form_has_the_same_winners(seed):
     ab, aut, text = _problem(seed)
-    if aut.kind == "generalized-buchi" and aut.n_sets > 1:
-        pytest.skip("no parity form")
+    aut = _parity_form(ab, aut)
     bm = product_model(ShiftProductArena(ab, aut), game=True)
     ours = synthesize(ab, aut).winning_states()[bm.q_row, bm.x]
     assert set(bm.model.action_names[-1:]) == {"env"}

@@ -255,3 +255,24 @@ def test_json_summary():
         "rejecting_states": [],
         "name": "G F a & G F b",
     }
+
+
+def test_degeneralize_keeps_the_language_on_random_lassos():
+    import random
+
+    from shiftsynth.specs.acceptance import degeneralize
+
+    rng = random.Random(7)
+    formulas = ["G F a & G F b", "G F a & G F !a & G F b", "G (a -> F b) & G F c", "G F (a & b) & G F !b & G (c -> X a)"]
+    for text in formulas:
+        aut = translate(text, ("a", "b", "c"))
+        assert aut.kind == "generalized-buchi" and aut.n_sets >= 2, text
+        deg = degeneralize(aut)
+        assert deg.kind == "buchi" and deg.n_sets == 1
+        for _ in range(400):
+            prefix = [rng.randrange(8) for _ in range(rng.randint(0, 3))]
+            cycle = [rng.randrange(8) for _ in range(rng.randint(1, 5))]
+            assert deg.accepts_lasso(prefix, cycle) == aut.accepts_lasso(prefix, cycle), (text, prefix, cycle)
+    # other kinds pass through unchanged
+    safety = translate("G a", ("a",))
+    assert degeneralize(safety) is safety

@@ -185,8 +185,13 @@ def run(args) -> int:
     spec = prep.spec
     check_combination(args.format, what, spec.inputs.n_adversarial > 0)
     aut = automaton_for(spec, formula=args.formula)
-    out.mkdir(parents=True, exist_ok=True)
     doc = {"spec": spec.path, "format": args.format, "what": what, "files": []}
+    if args.format == "pgsolver" and aut.kind == "generalized-buchi" and aut.n_sets > 1:
+        # a parity game has one priority per state: the level-counter Büchi automaton gives it
+        from shiftsynth.specs.acceptance import degeneralize
+
+        n_before, aut = aut.n_states, degeneralize(aut)
+        doc["degeneralized"] = {"states_before": n_before, "states_after": aut.n_states}
     if args.format == "hoa":
         files = _write_hoa(aut, spec, out)
     else:
@@ -212,6 +217,7 @@ def _write_hoa(aut, spec, out: Path) -> list[Path]:
     from shiftsynth.exporters.hoa import write_hoa
 
     files = [out / "automaton.hoa", out / "automaton_shifted.hoa"]
+    out.mkdir(parents=True, exist_ok=True)
     write_hoa(aut, files[0])
     write_hoa(shifted_automaton(aut), files[1])
     pairs = ", ".join(f'"{p}" -> "{p}"' for p in aut.prop_names)
@@ -244,6 +250,7 @@ def _export_model(args, prep, aut, what, out: Path, doc: dict) -> list[Path]:
     m = bm.model
     doc.update(kind=m.kind, states=m.n_states, choices=m.n_choices, branches=m.n_branches, labels=list(m.label_names))
     t = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
     files = write_model(bm, args.format, out, what, args)
     doc["seconds_write"] = time.perf_counter() - t
     props = queries(what, bm, _formula_ast(prep.spec, args.formula), args.format)
@@ -266,6 +273,9 @@ def _print(doc: dict) -> None:
     for f in doc["files"]:
         size = Path(f).stat().st_size
         c.print(f"  {f} ({size / 1e6:.2f} MB)" if size > 10**5 else f"  {f} ({size:,} bytes)")
+    if doc.get("degeneralized"):
+        d = doc["degeneralized"]
+        c.print(f"automaton degeneralized for the parity game: {d['states_before']} -> {d['states_after']} states (Büchi)")
     if doc.get("query"):
         c.print(f"query: {doc['query']}")
     c.print(f"time: {doc['seconds']:.2f} s")

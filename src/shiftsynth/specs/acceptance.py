@@ -31,7 +31,7 @@ from shiftsynth.core.automaton import DeterministicAutomaton
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.specs.minimize import cyclic_edges, live_states, minimize, reachable_order
 
-__all__ = ["MAX_TRANSITIONS", "evaluate", "finalize", "simplify", "to_automaton"]
+__all__ = ["MAX_TRANSITIONS", "degeneralize", "evaluate", "finalize", "simplify", "to_automaton"]
 
 #: largest automaton built (states x letters), here and in the product
 MAX_TRANSITIONS = 1_000_000
@@ -191,6 +191,38 @@ def _reachable(delta: np.ndarray, initial: int, tree: tuple):
         return t
 
     return new[delta[order]], cut(tree)
+
+
+def degeneralize(aut: DeterministicAutomaton) -> DeterministicAutomaton:
+    """A deterministic Büchi automaton for a generalized Büchi one (same language).
+
+    The usual level counter: state ``(q, i)`` waits for set ``i``; a transition
+    in sets ``i, i+1, ...`` advances over all of them, and is accepting when the
+    level wraps past the last set. Needed where a target format has no
+    generalized acceptance (a PGSolver parity game).
+
+    Parameters
+    ----------
+    aut : DeterministicAutomaton
+        Of kind ``generalized-buchi``; any other kind is returned unchanged.
+
+    Returns
+    -------
+    DeterministicAutomaton
+        Of kind ``buchi`` (minimised by :func:`finalize`), at most
+        ``n_states * n_sets`` states.
+
+    Raises
+    ------
+    UnsupportedError
+        When the counter product would exceed :data:`MAX_TRANSITIONS`.
+    """
+    if aut.kind != "generalized-buchi" or aut.n_sets <= 1:
+        return aut
+    marks = np.asarray(aut.marks, dtype=np.uint32)
+    infs = [((marks >> np.uint32(j)) & np.uint32(1)).astype(bool) for j in range(aut.n_sets)]
+    delta, initial, hit, _ = _degeneralize(np.asarray(aut.delta, np.int64), aut.initial, infs, np.zeros(marks.shape, bool))
+    return finalize(aut.prop_names, delta, initial, "buchi", hit.astype(np.uint32), 1, aut.name)
 
 
 def _degeneralize(delta, initial, infs: list, other: np.ndarray):
