@@ -14,9 +14,8 @@ from shiftsynth.core.shift import ShiftSystem
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.specs import translate
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "formats-examples"
-if not SHARED.is_dir():  # worktrees sit beside /work/shared
-    SHARED = Path("/work/shared/formats-examples")
+# a copy of ../shared/formats-examples (the golden files of FORMATS.md), so that CI on a clean clone runs these tests
+SHARED = Path(__file__).resolve().parent / "golden" / "formats-examples"
 
 
 def tiny_mdp() -> ExplicitModel:

@@ -19,7 +19,7 @@ from shiftsynth.exporters.pgsolver import generate_pgsolver, write_pgsolver
 from shiftsynth.exporters.prism import generate_prism, set_expression, write_prism
 from shiftsynth.exporters.umb import generate_umb, write_umb
 
-needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/formats-examples is not available")
+needs_shared = pytest.mark.skipif(not SHARED.is_dir(), reason="tests/golden/formats-examples is missing")
 
 
 def _body(text: str) -> list[str]:

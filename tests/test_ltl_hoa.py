@@ -15,7 +15,7 @@ from shiftsynth.exporters.hoa import generate_hoa, label, write_hoa
 from shiftsynth.specs import read_hoa, translate
 from shiftsynth.specs.hoa import parse_hoa
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "formats-examples"
+SHARED = Path(__file__).resolve().parent / "golden" / "formats-examples"  # a copy of ../shared/formats-examples
 GOLDEN = Path(__file__).resolve().parent / "golden" / "hoa"
 TRAFFIC = "G safe & G !(red1 & X red1 & X X red1 & X X X red1) & G !(red2 & X red2 & X X red2 & X X X red2) & G F red1 & G F red2"
 hoa_utils = [
@@ -36,7 +36,7 @@ def _hoa_parser():
     return parser
 
 
-shared = pytest.mark.skipif(not (SHARED / "hoa").is_dir(), reason="shared/formats-examples is not beside the repository")
+shared = pytest.mark.skipif(not (SHARED / "hoa").is_dir(), reason="tests/golden/formats-examples is missing")
 
 # file -> (type, kind, the LTL formula it recognises over its APs)
 EXAMPLES = {
