@@ -275,7 +275,7 @@ def _solve(prob) -> bool:
 
     import cvxpy as cp
 
-    for solver, opts in (("CLARABEL", {"max_iter": 200}), ("SCS", {"max_iters": 20000})):
+    for solver, opts in (("CLARABEL", {"max_iter": 200}), ("SCS", {"max_iters": 5000})):
         if solver not in cp.installed_solvers():
             continue
         try:
