@@ -88,6 +88,15 @@ def _letters(cls: str, what: str, seq, n_letters: int) -> np.ndarray:
     return arr
 
 
+def _lasso(cls: str, prefix, cycle, n_letters: int) -> tuple[np.ndarray, np.ndarray]:
+    """Validated ``(prefix, cycle)`` letter arrays of a lasso ``prefix cycle^omega``."""
+    prefix = _letters(cls, "prefix", prefix, n_letters)
+    cycle = _letters(cls, "cycle", cycle, n_letters)
+    if cycle.size == 0:
+        raise ShapeError(f"{cls}: accepts_lasso needs a non-empty cycle")
+    return prefix, cycle
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class DeterministicAutomaton:
     """Deterministic, complete automaton with transition-based acceptance.
@@ -262,11 +271,7 @@ class DeterministicAutomaton:
         -------
         bool
         """
-        cls = "DeterministicAutomaton"
-        prefix = _letters(cls, "prefix", prefix, self.n_letters)
-        cycle = _letters(cls, "cycle", cycle, self.n_letters)
-        if cycle.size == 0:
-            raise ShapeError(f"{cls}: accepts_lasso needs a non-empty cycle")
+        prefix, cycle = _lasso("DeterministicAutomaton", prefix, cycle, self.n_letters)
         delta, marks = self.delta, self.marks
         q = self.initial
         for a in prefix:
@@ -421,11 +426,7 @@ class NondeterministicBuchi:
         from scipy.sparse import coo_array
         from scipy.sparse.csgraph import connected_components
 
-        cls = "NondeterministicBuchi"
-        prefix = _letters(cls, "prefix", prefix, self.n_letters)
-        cycle = _letters(cls, "cycle", cycle, self.n_letters)
-        if cycle.size == 0:
-            raise ShapeError(f"{cls}: accepts_lasso needs a non-empty cycle")
+        prefix, cycle = _lasso("NondeterministicBuchi", prefix, cycle, self.n_letters)
         word = np.concatenate([prefix, cycle])
         m, p = len(word), len(prefix)
         index: dict[tuple[int, int], int] = {}
