@@ -227,7 +227,10 @@ def test_claimed_instants_read_the_labels(sq):
 def test_guarantee_adds_the_label_radius_for_sq(sq):
     g = guarantee_of(sq)
     assert g.delta == 0.6 and g.covered and g.certified
-    assert g.epsilon == pytest.approx(1.0) and "plus the label radius delta = 0.6" in g.basis
+    ini = sq.initial
+    assert "plus the label radius delta = 0.6" in g.basis
+    # x0 is nearer its abstract state than the relation's level: the level set through x0 certifies less than 0.4
+    assert ini.epsilon_from_x0 is not None and ini.epsilon_from_x0 < 0.4 and g.epsilon == pytest.approx(ini.epsilon_from_x0 + 0.6)
 
 
 # -- environments -----------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from shiftsynth.report.eps import eps_rows, initial_sentence
 #: traffic_lownoise with the exact-moment relation forced: x0 is not covered by its P-level set
 MOMENT_ROWS = [("requested", 0.5), ("certified for the abstraction", 0.489), ("guaranteed from x0", 0.5435)]
 #: traffic_lownoise as bundled: the exact tube is in use and covers x0
-TUBE_ROWS = [("requested", 0.5), ("certified for the abstraction", 0.1044), ("guaranteed from x0", 0.5)]
+TUBE_ROWS = [("requested", 0.5), ("certified for the abstraction", 0.1044), ("guaranteed from x0", 0.2101)]
 
 
 def _exact_moment_spec(examples, tmp_path) -> str:
@@ -55,7 +55,7 @@ def test_the_same_table_in_run_report_and_synthesize(example_run, examples, caps
     assert [(r.quantity, round(r.value, 4)) for r in rows] == TUBE_ROWS
     md = (out / "report.md").read_text()
     assert "| eps (moment distance inf_a (E\\|\\|x - a\\|\\|_inf^2)^(1/2)) | value | relation | note |" in md  # pipes escaped
-    assert "| guaranteed from x0 | 0.5 | exact tube |" in md
+    assert "| guaranteed from x0 | 0.2101 | exact tube |" in md
     assert _values(doc["synthesis"]["eps"]) == TUBE_ROWS
 
 

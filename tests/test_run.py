@@ -30,8 +30,8 @@ def test_lownoise_100k_runs_stay_below_the_certified_eps(example_run, examples):
     assert ctl.text() == doc["synthesis"]["schedule"]["text"]
     spec = load_spec(examples / "traffic_lownoise.toml")
     eps_relation = doc["check"]["epsilon_certified"]  # 0.1044: the exact tube's certified precision (4b: 0.489)
-    eps_from_x0 = doc["closed_loop"]["guarantee"]["epsilon"]  # x0 is covered: the requested eps applies
-    assert eps_relation == pytest.approx(0.1044, abs=1e-3) and eps_from_x0 == pytest.approx(0.5, abs=1e-12)
+    eps_from_x0 = doc["closed_loop"]["guarantee"]["epsilon"]  # x0 is covered; the tube from x0 itself certifies 0.2101 < 0.5
+    assert eps_relation == pytest.approx(0.1044, abs=1e-3) and eps_from_x0 == pytest.approx(0.2101, abs=1e-4)
     assert doc["check"]["in_use"] == "tube" and doc["check"]["theorems"]["exact_moment"]["epsilon"] == pytest.approx(0.489, abs=1e-3)
     K = len(ctl.prefix) + 2 * len(ctl.period)
     letters = ctl.letters(K)
@@ -46,7 +46,7 @@ def test_lownoise_100k_runs_stay_below_the_certified_eps(example_run, examples):
     obj = np.where(np.isnan(st.objective_mean), np.inf, st.objective_mean)
     upper = np.sqrt((obj + z * np.nan_to_num(st.objective_std) / np.sqrt(runs)).min(axis=1))
     assert np.all(upper[1:] < eps_relation), f"max upper bound {upper.max():.4g} at instant {upper.argmax()}"
-    assert upper.max() < 0.2  # measured: 0.081; the bound is far from tight here
+    assert upper.max() < min(0.2, eps_from_x0)  # measured: 0.081 against the guarantee 0.2101
     # the exact moments agree: the q = 2 moment-distance bound sqrt(tr Cov + dist_2(m, W)^2) stays below eps too
     ex = exact_moments(spec.system, spec.inputs, spec.initial, letters, spec.abstraction.tau)
     assert np.all(ex.distance_bound(W) < eps_relation)
@@ -87,7 +87,8 @@ def test_paper_example_report(example_run):
 def test_noisefree_guarantee_is_from_x0(example_run, examples):
     """The paper's x0 (0.101 from its nearest output) is covered by the exact tube, not by the exact-moment relation.
 
-    The tube from x0 with exact windows is 0.101 (the error only decays); the exact-moment relation's P-level
+    The tube from x0 with exact windows is 0.101 (the error only decays), and that is the guarantee (the
+    relation's own eps is 0.5: x0 is nearer its abstract state than the relation requires); the exact-moment relation's P-level
     set is too thin in the direction of x0 (Theorem 5 radius 0.0084), and grown to reach x0 it certifies 0.5435.
     """
     import dataclasses
@@ -96,7 +97,7 @@ def test_noisefree_guarantee_is_from_x0(example_run, examples):
 
     _code, _out, doc = example_run("traffic_noisefree")
     g = doc["closed_loop"]["guarantee"]
-    assert g["covered"] is True and g["relation"] == "tube" and g["epsilon"] == pytest.approx(0.5, abs=1e-12)
+    assert g["covered"] is True and g["relation"] == "tube" and g["epsilon"] == pytest.approx(0.101, abs=5e-4)
     assert doc["check"]["initial"]["tube_epsilon_from_x0"] == pytest.approx(0.101, abs=5e-4)
     spec = shiftsynth.load_spec(examples / "traffic_noisefree.toml")
     em = dataclasses.replace(spec, abstraction=dataclasses.replace(spec.abstraction, relation="exact-moment"))

@@ -128,6 +128,9 @@ def guarantee_of(syn: Synthesized) -> Guarantee:
     certified = eps_req is None or (rel.epsilon + extra) <= eps_req + 1e-12
     if ini.covered:
         basis, eps = "x0 is covered (related to a winning abstract state)", rel.epsilon + extra
+        if ini.epsilon_from_x0 is not None and ini.epsilon_from_x0 < rel.epsilon:
+            eps = ini.epsilon_from_x0 + extra
+            basis += f"; the relation from x0 itself certifies eps = {ini.epsilon_from_x0:.4g} (below the relation's {rel.epsilon:.4g})"
         if ini.confidence is not None:  # the Monte Carlo test of S_q (nonlinear systems)
             basis += f", with confidence at least {ini.confidence:.4g} (Monte Carlo test of x0)"
     elif ini.covered is None:

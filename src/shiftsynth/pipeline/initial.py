@@ -140,7 +140,11 @@ def choose_initial(certified: Certified, initial_win: np.ndarray, abstraction: A
         conf = r.confidence(best) if hasattr(r, "confidence") else None
         if conf is not None:
             why += f" (Monte Carlo over {r.samples:,} samples: confidence at least {conf:.4g})"
-        return InitialChoice(state=best, covered=True, distance=float(r.distance[best]), reason=why, from_x0=True, confidence=conf, **tested)
+        # the relation grown (or shrunk) to x0 itself: a tighter, still sound, guarantee along the run from x0
+        eps_x0 = _epsilon_from_x0(rel, r, float(r.distance[best])) if conf is None and r.metric in ("P", "tube") else None
+        return InitialChoice(
+            state=best, covered=True, distance=float(r.distance[best]), reason=why, from_x0=True, confidence=conf, epsilon_from_x0=eps_x0, **tested
+        )
     idx = np.flatnonzero(initial_win)
     if idx.size == 0:
         return InitialChoice(state=None, covered=False, reason="no abstract state is winning", **tested)
@@ -226,7 +230,11 @@ def _coordinate(region, x0: np.ndarray) -> str:
 
 
 def _epsilon_from_x0(rel, r, d_near: float) -> float | None:
-    """The precision the relation certifies from x0: its level grown to reach x0 (None without a test)."""
+    """The precision the relation certifies from x0 paired with a state at distance ``d_near`` (None without a test).
+
+    Quadratic relations: the level set ``R_c`` is invariant for every ``c >= c*``, so from x0 the run keeps
+    ``E[e^T P e] <= max(d, c*)``; the tube: the tube bound from x0 itself. Never below the certified eps.
+    """
     if rel.epsilon is None or r.threshold is None:
         return None
     floor = rel.epsilon_certified or rel.epsilon

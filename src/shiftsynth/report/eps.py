@@ -106,6 +106,9 @@ def _from_synthesis(syn: dict, chk: dict) -> EpsRow:
     if ini.get("covered") is None:
         return EpsRow("guaranteed from x0", eps, title, "no [initial].state: x0 is the output of the abstract initial state")
     if ini.get("covered"):
+        tight = ini.get("epsilon_from_x0")
+        if tight is not None and tight + _delta(rel) < eps:
+            return EpsRow("guaranteed from x0", tight + _delta(rel), title, "x0 is related to a winning abstract state; the relation from x0 itself")
         return EpsRow("guaranteed from x0", eps, title, "x0 is related to a winning abstract state")
     if ini.get("epsilon_from_x0") is not None:
         return EpsRow(
