@@ -101,6 +101,13 @@ class BoxSet(_Base):
 
     def contains(self, Y):
         Y = np.asarray(Y)
+        if Y.ndim == 2 and Y.shape[1] <= 64:  # column by column: a reduction over a short last axis is slow
+            ok = np.ones(Y.shape[0], bool)
+            for i in range(Y.shape[1]):
+                col = Y[:, i]
+                ok &= (col > self.lo[i]) if self.lo_open[i] else (col >= self.lo[i])
+                ok &= (col < self.hi[i]) if self.hi_open[i] else (col <= self.hi[i])
+            return ok
         lo_ok = np.where(self.lo_open, Y > self.lo, Y >= self.lo)
         hi_ok = np.where(self.hi_open, Y < self.hi, Y <= self.hi)
         return np.all(lo_ok & hi_ok, axis=-1)

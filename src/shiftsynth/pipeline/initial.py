@@ -18,7 +18,7 @@ from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.core.relation import RelationKind
 from shiftsynth.dynamics.outputs import one_step
 from shiftsynth.pipeline.prepare import Certified
-from shiftsynth.theory.coverage import relatedness
+from shiftsynth.theory.coverage import Scan, relatedness
 from shiftsynth.theory.initial_mc import monte_carlo_relatedness
 
 __all__ = ["InitialChoice", "choose_initial"]
@@ -123,42 +123,39 @@ def choose_initial(certified: Certified, initial_win: np.ndarray, abstraction: A
     if rel is None:
         return InitialChoice(state=None, covered=False, reason="no sound relation is certified, so no abstract state is related to x0")
     r = _relatedness(certified)
-    related = r.related
-    good = related & initial_win
+    s = r.scan(initial_win)  # one chunked pass: no float array over all states is kept
     tested: dict[str, Any] = {
         "metric": r.metric,
         "threshold": r.threshold,
-        "related_states": int(np.count_nonzero(related)),
-        "related_winning_states": int(np.count_nonzero(good)),
+        "related_states": s.n_related,
+        "related_winning_states": s.n_related_winning,
     }
     eps_req, eps_rel = spec.abstraction.epsilon, rel.epsilon
     certified_eps = eps_rel is not None and (eps_req is None or eps_rel <= eps_req + 1e-15)
-    if good.any() and certified_eps:
-        idx = np.flatnonzero(good)
-        best = int(idx[np.argmin(r.distance[idx])])
-        why = f"x0 is related (distance {r.distance[best]:.4g} <= {r.threshold:.4g}) to a winning abstract state"
+    if s.best is not None and certified_eps:
+        best = s.best.state
+        why = f"x0 is related (distance {s.best.distance:.4g} <= {r.threshold:.4g}) to a winning abstract state"
         conf = r.confidence(best) if hasattr(r, "confidence") else None
         if conf is not None:
             why += f" (Monte Carlo over {r.samples:,} samples: confidence at least {conf:.4g})"
         # the relation grown (or shrunk) to x0 itself: a tighter, still sound, guarantee along the run from x0
-        eps_x0 = _epsilon_from_x0(rel, r, float(r.distance[best])) if conf is None and r.metric in ("P", "tube") else None
+        eps_x0 = _epsilon_from_x0(rel, r, s.best.distance) if conf is None and r.metric in ("P", "tube") else None
         return InitialChoice(
-            state=best, covered=True, distance=float(r.distance[best]), reason=why, from_x0=True, confidence=conf, epsilon_from_x0=eps_x0, **tested
+            state=best, covered=True, distance=s.best.distance, reason=why, from_x0=True, confidence=conf, epsilon_from_x0=eps_x0, **tested
         )
-    idx = np.flatnonzero(initial_win)
-    if idx.size == 0:
+    if s.nearest_winning is None:
         return InitialChoice(state=None, covered=False, reason="no abstract state is winning", **tested)
-    if related.any() and certified_eps:
-        return _losing(spec, abstraction, related, initial_win, r, float(eps_rel), tested)
-    near = int(idx[np.argmin(r.distance[idx])])
-    d_near = float(r.distance[near])
+    if s.nearest_related is not None and certified_eps:
+        return _losing(spec, abstraction, s, initial_win, float(eps_rel), tested)
+    near, d_near = s.nearest_winning.state, s.nearest_winning.distance
     eps_x0 = _epsilon_from_x0(rel, r, d_near)
     if not certified_eps:
         why = f"the relation certifies eps = {eps_rel:.4g}, not the requested {eps_req:g}" if eps_rel is not None else "no certified relation"
     elif r.threshold is None:
         why = f"the relation in use ({rel.name}) offers no test of a concrete initial state"
     else:
-        why = f"x0 is related to no abstract state (nearest distance {r.distance.min():.4g} > {r.threshold:.4g})"
+        assert s.nearest is not None
+        why = f"x0 is related to no abstract state (nearest distance {s.nearest.distance:.4g} > {r.threshold:.4g})"
     extra = "" if eps_x0 is None else f"; from x0 the relation certifies only eps = {eps_x0:.4g} (with the nearest winning state)"
     return InitialChoice(
         state=None,
@@ -185,16 +182,16 @@ def _relatedness(certified: Certified):
     return relatedness(spec.system, spec.inputs, params.tau, N, spec.initial, rel)
 
 
-def _losing(spec, ab, related, initial_win, r, eps: float, tested: dict) -> InitialChoice:
+def _losing(spec, ab, s: Scan, initial_win, eps: float, tested: dict) -> InitialChoice:
     """x0 is related only to losing abstract states: not realizable from x0, with the failing proposition."""
-    near = int(np.flatnonzero(related)[np.argmin(r.distance[related])])
-    name, text = _position0(spec, ab, related, initial_win, eps) if ab is not None else (None, None)
+    assert s.nearest_related is not None
+    name, text = _position0(spec, ab, s.related, initial_win, eps) if ab is not None else (None, None)
     why = text or "every abstract state related to x0 loses"
     return InitialChoice(
         state=None,
         covered=True,
         reason=f"not realizable from x0: {why}",
-        distance=float(r.distance[near]),
+        distance=s.nearest_related.distance,
         from_x0=False,
         failing_proposition=name,
         **tested,

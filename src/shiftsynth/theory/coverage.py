@@ -15,6 +15,7 @@ The distances of ``x0`` to every output are computed chunk by chunk (no output a
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,48 +27,144 @@ from shiftsynth.dynamics.moments import noise_maps
 from shiftsynth.dynamics.outputs import OneStep, iter_outputs, one_step
 from shiftsynth.dynamics.random_outputs import iter_moments
 
-__all__ = ["Relatedness", "initial_distances", "relatedness"]
+__all__ = ["Nearest", "Relatedness", "Scan", "initial_distances", "iter_initial_distances", "relatedness", "scan_chunks"]
 
 
-@dataclass(frozen=True)
-class Relatedness:
-    """Distances of x0 to every output and the relation's threshold.
+@dataclass(frozen=True, slots=True)
+class Nearest:
+    """The first state (in index order) of least distance within a set, and that distance."""
+
+    state: int
+    distance: float
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Scan:
+    """One pass over the distances of x0 to every output, against the winning states.
 
     Parameters
     ----------
-    distance : ndarray of float64, shape (n_states,)
-        P-weighted squared distance, infinity-norm distance, or the certified tube precision from x0, per relation kind.
+    related : ndarray of bool, shape (n_states,)
+    nearest, nearest_winning, nearest_related, best : Nearest or None
+        Least distance over all states, the winning ones, the related ones, and the related winning ones
+        (None when the set is empty); ties go to the lowest index, as ``argmin`` does.
+    n_related, n_related_winning : int
+    """
+
+    related: np.ndarray
+    nearest: Nearest | None
+    nearest_winning: Nearest | None
+    nearest_related: Nearest | None
+    best: Nearest | None
+    n_related: int
+    n_related_winning: int
+
+
+def scan_chunks(
+    chunks: Iterable[tuple[int, np.ndarray]], n_states: int, is_related: Callable[[np.ndarray], np.ndarray], win: np.ndarray | None
+) -> Scan:
+    """:class:`Scan` from ``(start, distances)`` chunks covering ``0 .. n_states - 1`` in order.
+
+    Only the ``related`` booleans are kept: memory is one byte per state plus one chunk.
+    """
+    related = np.zeros(n_states, bool)
+    found: list[Nearest | None] = [None, None, None, None]
+    counts = [0, 0]
+    for start, d in chunks:
+        stop = start + d.size
+        rel = is_related(d)
+        related[start:stop] = rel
+        w = None if win is None else win[start:stop]
+        masks = (None, w, rel, None if w is None else (rel & w))
+        counts[0] += int(np.count_nonzero(rel))
+        counts[1] += 0 if masks[3] is None else int(np.count_nonzero(masks[3]))
+        for slot, mask in enumerate(masks):
+            if slot in (1, 3) and mask is None:
+                continue
+            found[slot] = _better(found[slot], d, start, mask)
+    return Scan(related, *found, *counts)
+
+
+def _better(cur: Nearest | None, d: np.ndarray, start: int, mask: np.ndarray | None) -> Nearest | None:
+    if mask is None:
+        i = int(np.argmin(d)) if d.size else -1
+    else:
+        idx = np.flatnonzero(mask)
+        i = int(idx[np.argmin(d[idx])]) if idx.size else -1
+    if i < 0 or (cur is not None and not d[i] < cur.distance):
+        return cur
+    return Nearest(start + i, float(d[i]))
+
+
+@dataclass(frozen=True, eq=False)
+class Relatedness:
+    """Distances of x0 to every output (computed chunk by chunk, on demand) and the relation's threshold.
+
+    Parameters
+    ----------
+    chunks : callable
+        Returns a fresh iterator of ``(start, distances)`` covering every state in index order: P-weighted
+        squared distance, infinity-norm distance, or the certified tube precision from x0, per relation kind.
+    n_states : int
     threshold : float or None
         Related when ``distance <= threshold`` (None: no certified relation).
     metric : str
         ``"P"``, ``"inf"`` or ``"tube"``.
     """
 
-    distance: np.ndarray
+    chunks: Callable[[], Iterable[tuple[int, np.ndarray]]]
+    n_states: int
     threshold: float | None
     metric: str
 
+    @classmethod
+    def from_array(cls, distance: np.ndarray, threshold: float | None, metric: str) -> Relatedness:
+        """One chunk holding every distance."""
+        d = np.asarray(distance, float)
+        return cls(lambda: iter([(0, d)]), d.size, threshold, metric)
+
+    def is_related(self, d: np.ndarray) -> np.ndarray:
+        if self.threshold is None:
+            return np.zeros(d.shape, bool)
+        return d <= self.threshold
+
+    def scan(self, win: np.ndarray | None = None) -> Scan:
+        """One pass: related states and the nearest ones (see :class:`Scan`)."""
+        return scan_chunks(self.chunks(), self.n_states, self.is_related, win)
+
+    @property
+    def distance(self) -> np.ndarray:
+        """Every distance as one float64 array (8 bytes per state: for small abstractions and tests)."""
+        out = np.empty(self.n_states)
+        for start, d in self.chunks():
+            out[start : start + d.size] = d
+        return out
+
     @property
     def related(self) -> np.ndarray:
-        if self.threshold is None:
-            return np.zeros(self.distance.shape, bool)
-        return self.distance <= self.threshold
+        return self.scan().related
 
 
-def initial_distances(onestep: OneStep, x_s: ArrayLike, N: int, x0: ArrayLike, *, P: np.ndarray | None = None, max_rows: int = 1 << 16) -> np.ndarray:
-    """``(x0 - Hbar)^T P (x0 - Hbar)`` (or ``||x0 - Hbar||_inf`` when P is None) for every state."""
-    L = onestep.n_letters
-    out = np.empty(L**N, np.float64)
+def iter_initial_distances(
+    onestep: OneStep, x_s: ArrayLike, N: int, x0: ArrayLike, *, P: np.ndarray | None = None, max_rows: int = 1 << 16
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(start, d)``: ``(x0 - Hbar)^T P (x0 - Hbar)`` (or ``||x0 - Hbar||_inf`` when P is None) per state."""
     x0 = np.asarray(x0, float)
     R = None if P is None else np.linalg.cholesky(np.asarray(P, float))
     for start, Y in iter_outputs(onestep, np.asarray(x_s, float), N, max_rows=max_rows):
         diff = Y - x0
         if R is None:
-            d = np.abs(diff).max(axis=1)
+            yield start, np.abs(diff).max(axis=1)
         else:
             dR = diff @ R
-            d = np.sum(dR * dR, axis=1)
-        out[start : start + len(Y)] = d
+            yield start, np.sum(dR * dR, axis=1)
+
+
+def initial_distances(onestep: OneStep, x_s: ArrayLike, N: int, x0: ArrayLike, *, P: np.ndarray | None = None, max_rows: int = 1 << 16) -> np.ndarray:
+    """``(x0 - Hbar)^T P (x0 - Hbar)`` (or ``||x0 - Hbar||_inf`` when P is None) for every state, as one array."""
+    out = np.empty(onestep.n_letters**N, np.float64)
+    for start, d in iter_initial_distances(onestep, x_s, N, x0, P=P, max_rows=max_rows):
+        out[start : start + d.size] = d
     return out
 
 
@@ -93,11 +190,11 @@ def relatedness(system: System, inputs: Inputs, tau: float, N: int, x0: ArrayLik
         return _probabilistic_relatedness(system, tau, onestep, N, x0, relation)
     if kind is RelationKind.TUBE:
         return _tube_relatedness(system, inputs, tau, onestep, N, x0, relation)
+    n_states = onestep.n_letters**N
     if kind.metric == "P":
-        d = initial_distances(onestep, relation.x_s, N, x0, P=relation.P)
-        return Relatedness(d, relation.level, "P")
-    d = initial_distances(onestep, relation.x_s, N, x0)
-    return Relatedness(d, relation.epsilon if kind.tests_initial_state else None, "inf")
+        return Relatedness(lambda: iter_initial_distances(onestep, relation.x_s, N, x0, P=relation.P), n_states, relation.level, "P")
+    threshold = relation.epsilon if kind.tests_initial_state else None
+    return Relatedness(lambda: iter_initial_distances(onestep, relation.x_s, N, x0), n_states, threshold, "inf")
 
 
 def _probabilistic_relatedness(system: System, tau: float, onestep: OneStep, N: int, x0, relation: Relation) -> Relatedness:
@@ -110,20 +207,23 @@ def _probabilistic_relatedness(system: System, tau: float, onestep: OneStep, N: 
     R = np.linalg.cholesky(P)
     lmax = float(np.linalg.eigvalsh(P)[-1])
     noise = noise_maps(onestep.affine, system.diffusion, tau, discrete=system.time == "discrete")
-    out = np.empty(onestep.n_letters**N)
     x0 = np.asarray(x0, float)
-    for start, mean, var in iter_moments(onestep, noise, np.asarray(relation.x_s, float), N):
-        dR = (mean - x0) @ R
-        out[start : start + len(mean)] = np.sum(dR * dR, axis=1) + lmax * var.sum(axis=1)
-    return Relatedness(out, relation.level, "P")
+    x_s = np.asarray(relation.x_s, float)
+
+    def chunks() -> Iterator[tuple[int, np.ndarray]]:
+        for start, mean, var in iter_moments(onestep, noise, x_s, N):
+            dR = (mean - x0) @ R
+            yield start, np.sum(dR * dR, axis=1) + lmax * var.sum(axis=1)
+
+    return Relatedness(chunks, onestep.n_letters**N, relation.level, "P")
 
 
 def _tube_relatedness(system: System, inputs: Inputs, tau: float, onestep: OneStep, N: int, x0, relation: Relation) -> Relatedness:
     """The certified tube precision from x0 for every abstract state (exact windows)."""
     from shiftsynth.theory.tube_condition import TubeEngine
-    from shiftsynth.theory.tube_initial import initial_windows
+    from shiftsynth.theory.tube_initial import InitialWindows
 
     eng = TubeEngine(system, inputs, tau, np.asarray(relation.x_s, float), onestep)
     eps0 = relation.epsilon_certified if relation.epsilon_certified is not None else eng.eps(N)
-    dist, _ = initial_windows(eng.tube(N), np.asarray(x0, float), float(eps0))
-    return Relatedness(dist, relation.epsilon, "tube")
+    windows = InitialWindows(eng.tube(N), np.asarray(x0, float), float(eps0))
+    return Relatedness(windows.chunks, windows.n_states, relation.epsilon, "tube")

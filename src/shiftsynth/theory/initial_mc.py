@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from shiftsynth.theory.coverage import Scan, scan_chunks
 from shiftsynth.core.relation import Relation, RelationKind
 from shiftsynth.core.spec import Inputs, System
 from shiftsynth.dynamics.random_outputs import monte_carlo_outputs
@@ -63,6 +64,10 @@ class MonteCarloRelatedness:
     @property
     def related(self) -> np.ndarray:
         return self.distance < self.threshold
+
+    def scan(self, win: np.ndarray | None = None) -> Scan:
+        """Related states and the nearest ones, as :meth:`shiftsynth.theory.coverage.Relatedness.scan`."""
+        return scan_chunks([(0, self.distance)], self.distance.size, lambda d: d < self.threshold, win)
 
     def confidence(self, state: int) -> float:
         """Lower bound on the probability that ``state`` is really related to x0 (0 when the estimate is not below the threshold)."""

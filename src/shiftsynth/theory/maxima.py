@@ -202,14 +202,15 @@ def output_pass(
     best = (np.inf, -1)
     bestP = (np.inf, -1)
     for start, Y, D in _aligned(onestep, np.asarray(x_s, float), N, max_rows):
-        lo = np.minimum(lo, Y.min(axis=0))
-        hi = np.maximum(hi, Y.max(axis=0))
-        out_norm = max(out_norm, float(np.abs(Y).max()))
-        Yt = np.ascontiguousarray(Y.T)
+        Yt = np.ascontiguousarray(Y.T)  # reductions along contiguous rows: far faster than over a short last axis
+        lo = np.minimum(lo, Yt.min(axis=1))
+        hi = np.maximum(hi, Yt.max(axis=1))
+        out_norm = max(out_norm, float(np.abs(Yt).max()))
         for l in range(L):
-            delta = D @ affine.Ad[l].T
-            eta = max(eta, float(np.abs(delta).max()))
-            eta_P = max(eta_P, float(np.sqrt(np.max(np.sum((delta @ R) ** 2, axis=1)))))
+            if l == 0 or not affine.shared:  # one drift matrix: every letter gives the same deltas
+                delta = D @ affine.Ad[l].T
+                eta = max(eta, float(np.abs(delta).max()))
+                eta_P = max(eta_P, float(np.sqrt(np.max(np.sum((delta @ R) ** 2, axis=1)))))
             if eye_w is not None:
                 YQt = eye_w.Q[l] @ Yt
                 h1 = max(h1, float(np.max(np.sum(YQt * Yt, axis=0) + 2 * (eye_w.q[l] @ Yt))) + float(eye_w.r[l]))

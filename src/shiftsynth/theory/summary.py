@@ -190,18 +190,21 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
 def _tube_initial(ctx, N: int, eps: float) -> dict:
     """x0 against the tube relation: the certified precision from x0 with the best abstract state."""
     from shiftsynth.theory.tube_condition import tube_engine
-    from shiftsynth.theory.tube_initial import initial_windows
+    from shiftsynth.theory.coverage import scan_chunks
+    from shiftsynth.theory.tube_initial import InitialWindows
 
     eng = tube_engine(ctx)
-    dist, _info = initial_windows(eng.tube(N), np.asarray(ctx.initial, float), eng.eps(N))
-    i = int(np.argmin(dist))
-    ok = bool(dist[i] <= eps)
+    windows = InitialWindows(eng.tube(N), np.asarray(ctx.initial, float), eng.eps(N))
+    near = scan_chunks(windows.chunks(), windows.n_states, lambda d: d <= eps, None).nearest
+    assert near is not None
+    i, d = near.state, near.distance
+    ok = bool(d <= eps)
     return {
         "covered": ok,
         "relation": "tube",
         "tube_state": i,
-        "tube_epsilon_from_x0": float(dist[i]),
-        "reason": f"tube bound from x0 with abstract state {i}: {dist[i]:.4g} {'<=' if ok else '>'} eps = {eps:.4g} (exact windows)",
+        "tube_epsilon_from_x0": d,
+        "reason": f"tube bound from x0 with abstract state {i}: {d:.4g} {'<=' if ok else '>'} eps = {eps:.4g} (exact windows)",
     }
 
 

@@ -145,8 +145,15 @@ def _suffix_norms(tube: Tube, V: np.ndarray, c: np.ndarray, k: int, max_rows: in
     return out
 
 
-def initial_windows(tube: Tube, x0: np.ndarray, eps0: float) -> tuple[np.ndarray, dict]:
-    """Certified precision from ``x0`` for every abstract initial state (see the module notes).
+class InitialWindows:
+    """The certified precision from ``x0`` for every abstract initial state, chunk by chunk (see the module notes).
+
+    The window index ``y = sum_i u_i L^(N-i)`` (``u_N`` least significant) is cut into chunks of
+    ``R = L^(N-d)`` consecutive states by its ``d`` leading digits. For ``k >= d`` the norm of ``m_k`` depends
+    only on the chunk offset, so its maximum over ``k >= d`` is one array of length ``R``, built once by
+    broadcasting (a suffix of ``m`` letters repeats ``L`` times in a suffix of ``m + 1``); for ``k < d`` the norms
+    are recomputed per chunk from the chunk's leading digits. Every float is computed by the same operations in
+    the same order as a whole-array pass, so the values do not depend on the chunk size. Memory: ``O(R n)``.
 
     Parameters
     ----------
@@ -154,35 +161,124 @@ def initial_windows(tube: Tube, x0: np.ndarray, eps0: float) -> tuple[np.ndarray
     x0 : ndarray, shape (n,)
     eps0 : float
         The tube bound from ``e_0 = 0`` (the relation's certified precision).
-
-    Returns
-    -------
-    distance : ndarray of float64, shape (L^N,)
-    info : dict
-        ``mean_free`` (the free part from ``m_N``), ``noise_part``, ``nearest`` (``min ||x0 - Hbar||``).
+    max_rows : int, optional
+        Target states per chunk (default: about 2^23 / n, so a chunk's ``(rows, n)`` temporaries stay near 64 MB).
     """
-    L, N, n = tube.L, tube.N, tube.n
-    x0 = np.asarray(x0, float)
-    V, verr = _powers_of_b(tube, N)
-    # Ad^N x_s by N plain products: each rounding <= gamma_n ||Ad|| ||Ad^j x_s|| <= gamma_n ||Ad|| c1 ||x_s||, propagated by <= c1
-    xs = tube._AdN_xs
-    xs_err = float(tube.c1**2 * gamma(n) * N * tube._normAd * np.abs(tube.x_s).max())
-    ax, ax_err = x0.copy(), np.zeros(n)
-    idx = np.arange(L**N, dtype=np.int64)
-    total = np.full(L**N, -np.inf)
-    e0norm = None
-    for k in range(N):
-        c = ax - xs
-        norms = _suffix_norms(tube, V, c, k)
-        terms = np.abs(ax) + np.abs(xs) + np.abs(V[k:N]).max(axis=1).sum(axis=0)
-        fp = float(np.max(ax_err + verr[k:N].sum(axis=0) + gamma(N + 2) * terms)) + xs_err
-        per = norms[idx % L ** (N - k)] + fp
-        if k == 0:
-            e0norm = per
-        total = np.maximum(total, per)
-        ax, ax_err, _ = tube._step_err(ax[None, :], ax_err, 0.0)
-        ax = ax[0]
-    assert e0norm is not None
+
+    def __init__(self, tube: Tube, x0: np.ndarray, eps0: float, *, max_rows: int | None = None) -> None:
+        L, N, n = tube.L, tube.N, tube.n
+        self.tube, self.eps0, self.n_states = tube, float(eps0), L**N
+        x0 = np.asarray(x0, float)
+        self.V, verr = _powers_of_b(tube, N)
+        xs = tube._AdN_xs
+        # Ad^N x_s by N plain products: each rounding <= gamma_n ||Ad|| ||Ad^j x_s|| <= gamma_n ||Ad|| c1 ||x_s||, propagated by <= c1
+        xs_err = float(tube.c1**2 * gamma(n) * N * tube._normAd * np.abs(tube.x_s).max())
+        ax, ax_err = x0.copy(), np.zeros(n)
+        self.c, self.fp = [], []
+        for k in range(N):
+            self.c.append(ax - xs)
+            terms = np.abs(ax) + np.abs(xs) + np.abs(self.V[k:N]).max(axis=1).sum(axis=0)
+            self.fp.append(float(np.max(ax_err + verr[k:N].sum(axis=0) + gamma(N + 2) * terms)) + xs_err)
+            ax, ax_err, _ = tube._step_err(ax[None, :], ax_err, 0.0)
+            ax = ax[0]
+        self.nu, self.J, self.reason = _free_part(tube, x0)
+        self.d = _leading_digits(L, N, max_rows if max_rows is not None else max(1 << 16, (1 << 23) // n))
+        self.R = L ** (N - self.d)
+        self._tail, self._e0_single = self._tail_max()  # max over k >= d, per chunk offset
+
+    def _tail_max(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """``max_(k >= d) (||m_k|| + fp_k)`` over one chunk's offsets (length ``R``); with ``d = 0`` also ``k = 0`` alone."""
+        L, N = self.tube.L, self.tube.N
+        cur, first = None, None
+        for k in range(N - 1, self.d - 1, -1):  # a suffix of N - k letters: L copies of the suffix one shorter
+            per = _suffix_norms(self.tube, self.V, self.c[k], k) + self.fp[k]
+            cur = per if cur is None else np.maximum(per.reshape(L, -1), cur[None, :]).ravel()
+            if k == 0:
+                first = per
+        return (np.full(self.R, -np.inf) if cur is None else cur), first
+
+    def _leading_norms(self, k: int, h: int) -> np.ndarray:
+        """``||m_k|| + fp_k`` over chunk ``h`` for ``k < d`` (the heads/blocks split of :func:`_suffix_norms`)."""
+        tube, V, L, N, n = self.tube, self.V, self.tube.L, self.tube.N, self.tube.n
+        lo = _trailing_digits(L, N - k)
+        digits = np.array(np.unravel_index(h, (L,) * self.d)) if self.d else np.zeros(0, int)
+        head = np.zeros(n)
+        for i in range(k + 1, self.d + 1):  # the chunk's own leading digits u_(k+1)..u_d, in the order of _suffix_norms
+            head = head + V[N + k - i][digits[i - 1]]
+        heads = head[None, :]
+        for i in range(self.d + 1, N - lo + 1):  # the middle digits
+            heads = (heads[:, None, :] + V[N + k - i][None, :, :]).reshape(-1, n)
+        B = _trailing_block(tube, V, k, lo)
+        c = self.c[k]
+        out = np.empty(self.R)
+        block = L**lo
+        step = max(1, (1 << 22) // (block * n))
+        for g in range(0, heads.shape[0], step):
+            out[g * block : (g + step) * block] = _abs_max_rows(c, heads[g : g + step], B).ravel()
+        return out + self.fp[k]
+
+    def chunk(self, h: int) -> np.ndarray:
+        """The certified precision of the windows ``[h R, (h + 1) R)``."""
+        total, e0norm = self._tail, self._e0_single
+        for k in range(self.d):
+            per = self._leading_norms(k, h)
+            if k == 0:
+                e0norm = per
+            total = np.maximum(total, per)
+        assert e0norm is not None
+        dist = np.maximum(total + self.nu, self.J)
+        return np.minimum(dist, self.eps0 + self.tube.c1 * e0norm * (1 + 1e-12))
+
+    def chunks(self):
+        """Yield ``(start, distances)`` over all windows, in index order."""
+        for h in range(self.tube.L**self.d):
+            yield h * self.R, self.chunk(h)
+
+
+def _abs_max_rows(c: np.ndarray, heads: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``max_r |(c - heads[g]) - B[b]|_r`` for every (g, b), shape (G, len(B)); coordinate by coordinate for small n.
+
+    A reduction over a short last axis is slow in numpy; the per-coordinate loop does the same operations
+    on each element (and max is exact), so the values are identical.
+    """
+    if c.size > 32:
+        return np.abs((c[None, None, :] - heads[:, None, :]) - B[None, :, :]).max(axis=2)
+    out = None
+    for r in range(c.size):
+        col = np.abs((c[r] - heads[:, r])[:, None] - B[None, :, r])
+        out = col if out is None else np.maximum(out, col, out=out)
+    assert out is not None
+    return out
+
+
+def _leading_digits(L: int, N: int, max_rows: int) -> int:
+    """Leading digits per chunk: the fewest with ``L^(N-d) <= max_rows``, keeping whole trailing blocks."""
+    d = 0
+    while d < N and L ** (N - d) > max_rows:
+        d += 1
+    return max(0, min(d, N - _trailing_digits(L, N)))
+
+
+def _trailing_digits(L: int, m: int, max_rows: int = 1 << 15) -> int:
+    """Trailing digits in one block table of :func:`_suffix_norms` for a suffix of ``m`` letters."""
+    lo = 0
+    while lo < m and L ** (lo + 1) <= max_rows:
+        lo += 1
+    return lo
+
+
+def _trailing_block(tube: Tube, V: np.ndarray, k: int, lo: int) -> np.ndarray:
+    """``sum_(i=N-lo+1..N) V[N+k-i, u_i]`` for every trailing block (most significant digit first)."""
+    N, n = tube.N, tube.n
+    B = np.zeros((1, n))
+    for i in range(N - lo + 1, N + 1):
+        B = (B[:, None, :] + V[N + k - i][None, :, :]).reshape(-1, n)
+    return B
+
+
+def _free_part(tube: Tube, x0: np.ndarray) -> tuple[float, float, str]:
+    """The noise part ``nu`` and the bound ``J`` of the free part from ``m_N = Ad^N (x0 - x_s)`` (window-free)."""
+    n, N = tube.n, tube.N
     Y, E = (x0 - tube.x_s)[None, :], np.full(n, 2 * _U * float(np.abs(x0 - tube.x_s).max()))
     acc = 0.0
     for _ in range(N):
@@ -197,7 +293,20 @@ def initial_windows(tube: Tube, x0: np.ndarray, eps0: float) -> tuple[np.ndarray
         Mb = np.vstack([free["Mbar"], (free["PK"].max(axis=1) + free["T_K"] + free["etail"])[None, :]])
         Mb = np.maximum(Mb, 0.0) + free["fp_vec"][None, :] * 1.01 + tube.c1 * float(mN_err.max())
         J = min(J, math.sqrt(gaussian_max_sq(nres["var"], Mb, minkowski_noise=nu)))
-    dist = np.maximum(total + nu, J)
-    dist = np.minimum(dist, eps0 + tube.c1 * e0norm * (1 + 1e-12))
-    info = {"mean_free": float(free["mean_upper"]), "noise_part": float(nu), "nearest": float(e0norm.min()), "reason": nres.get("reason", "")}
-    return dist, info
+    return float(nu), float(J), nres.get("reason", "")
+
+
+def initial_windows(tube: Tube, x0: np.ndarray, eps0: float, *, max_rows: int | None = None) -> tuple[np.ndarray, dict]:
+    """Certified precision from ``x0`` for every abstract initial state, as one array (see :class:`InitialWindows`).
+
+    Returns
+    -------
+    distance : ndarray of float64, shape (L^N,)
+    info : dict
+        ``noise_part`` and ``nearest`` (``min ||x0 - Hbar||``, up to the rounding bound).
+    """
+    w = InitialWindows(tube, x0, eps0, max_rows=max_rows)
+    dist = np.empty(w.n_states)
+    for start, d in w.chunks():
+        dist[start : start + d.size] = d
+    return dist, {"noise_part": w.nu, "reason": w.reason}
