@@ -82,7 +82,7 @@ def scan_chunks(
             if slot in (1, 3) and mask is None:
                 continue
             found[slot] = _better(found[slot], d, start, mask)
-    return Scan(related, *found, *counts)
+    return Scan(related, found[0], found[1], found[2], found[3], counts[0], counts[1])
 
 
 def _better(cur: Nearest | None, d: np.ndarray, start: int, mask: np.ndarray | None) -> Nearest | None:

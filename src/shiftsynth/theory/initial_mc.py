@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from shiftsynth.theory.coverage import Scan, scan_chunks
 from shiftsynth.core.relation import Relation, RelationKind
 from shiftsynth.core.spec import Inputs, System
 from shiftsynth.dynamics.random_outputs import monte_carlo_outputs
+from shiftsynth.theory.coverage import Scan, scan_chunks
 
 __all__ = ["MonteCarloRelatedness", "moment_bound_log", "monte_carlo_relatedness"]
 

@@ -189,8 +189,8 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
 
 def _tube_initial(ctx, N: int, eps: float) -> dict:
     """x0 against the tube relation: the certified precision from x0 with the best abstract state."""
-    from shiftsynth.theory.tube_condition import tube_engine
     from shiftsynth.theory.coverage import scan_chunks
+    from shiftsynth.theory.tube_condition import tube_engine
     from shiftsynth.theory.tube_initial import InitialWindows
 
     eng = tube_engine(ctx)
