@@ -277,3 +277,42 @@ def test_chain_of_300_cells_scales_and_stays_tight():
     H = np.array([t.hbar(tuple(w)) for w in windows])
     rows = initial_rows(t, x0[None] - H, windows=windows)
     assert np.all(dist[::7] <= rows.epsilon * (1 + 1e-12)) and np.all(dist[::7] >= rows.mean_sup * (1 - 1e-12))
+
+
+def test_initial_windows_do_not_depend_on_the_chunk_size(tmp_path):
+    """The chunked tube from x0 (leading digits per chunk, the rest broadcast) equals one whole-array pass, bit for bit,
+    and the relatedness scan finds the same nearest, related and best states as argmin over the full arrays."""
+    from shiftsynth.theory.coverage import Relatedness
+
+    from shiftsynth.theory.tube_initial import InitialWindows
+
+    N = 11  # trailing blocks hold 3^9 states: chunks of 3^10 and 3^9 (one and two leading digits)
+    cert = shiftsynth.certify(_write_spec(tmp_path, CHAIN.format(N=N, relation="tube", eps=20.0)))
+    spec, rel = cert.spec, cert.relation
+    eng = TubeEngine(spec.system, spec.inputs, spec.abstraction.tau, rel.x_s)
+    t = eng.tube(N)
+    whole, _ = initial_windows(t, spec.initial, rel.epsilon_certified, max_rows=3**N)
+    for rows, d in ((3**10, 1), (3**9, 2), (1000, 2)):
+        assert InitialWindows(t, spec.initial, rel.epsilon_certified, max_rows=rows).d == d
+        chunked, _ = initial_windows(t, spec.initial, rel.epsilon_certified, max_rows=rows)
+        np.testing.assert_array_equal(chunked, whole)
+    # against the row-wise windowed test of a sample of states (an independent computation)
+    windows = np.array(list(itertools.product(range(3), repeat=N)))[::17]
+    whole_s = whole[::17]
+    H = np.array([t.hbar(tuple(w)) for w in windows])
+    rowwise = initial_rows(t, spec.initial[None] - H, windows=windows)
+    assert np.all(whole_s <= rowwise.epsilon * (1 + 1e-12)) and np.all(whole_s >= rowwise.mean_sup * (1 - 1e-12))
+    rng = np.random.default_rng(5)
+    win = rng.random(whole.size) < 0.3
+    threshold = float(np.quantile(whole, 0.2))
+    assert relatedness(spec.system, spec.inputs, spec.abstraction.tau, N, spec.initial, rel).distance.tolist() == whole.tolist()
+    r = Relatedness(InitialWindows(t, spec.initial, rel.epsilon_certified, max_rows=3**9).chunks, whole.size, threshold, "tube")  # 9 chunks
+    s = r.scan(win)
+    related = whole <= threshold
+    np.testing.assert_array_equal(s.related, related)
+    assert s.n_related == related.sum() and s.n_related_winning == (related & win).sum()
+    assert s.nearest.state == int(np.argmin(whole)) and s.nearest.distance == whole.min()
+    idx = np.flatnonzero(related & win)
+    assert s.best.state == int(idx[np.argmin(whole[idx])])
+    idx = np.flatnonzero(win)
+    assert s.nearest_winning.state == int(idx[np.argmin(whole[idx])])

@@ -140,8 +140,9 @@ def _suffix_norms(tube: Tube, V: np.ndarray, c: np.ndarray, k: int, max_rows: in
         heads = (heads[:, None, :] + V[N + k - i][None, :, :]).reshape(-1, n)
     out = np.empty(L**m)
     block = L**lo
-    for h in range(heads.shape[0]):
-        out[h * block : (h + 1) * block] = np.abs(c[None, :] - heads[h][None, :] - B).max(axis=1)
+    step = max(1, (1 << 22) // (block * n))  # groups of blocks: about 2^22 / n states per numpy call
+    for g in range(0, heads.shape[0], step):
+        out[g * block : (g + step) * block] = _abs_max_rows(c, heads[g : g + step], B).ravel()
     return out
 
 
