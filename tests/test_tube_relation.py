@@ -283,7 +283,6 @@ def test_initial_windows_do_not_depend_on_the_chunk_size(tmp_path):
     """The chunked tube from x0 (leading digits per chunk, the rest broadcast) equals one whole-array pass, bit for bit,
     and the relatedness scan finds the same nearest, related and best states as argmin over the full arrays."""
     from shiftsynth.theory.coverage import Relatedness
-
     from shiftsynth.theory.tube_initial import InitialWindows
 
     N = 11  # trailing blocks hold 3^9 states: chunks of 3^10 and 3^9 (one and two leading digits)
