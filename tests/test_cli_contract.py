@@ -138,3 +138,19 @@ def test_nonlinear_outputs_are_guarded_with_an_estimate(examples, capsys):
         err = capsys.readouterr().err
         assert f"--N: N = {N} gives 3^{N} = " in err and "nonlinear outputs (RK4 over the prefix tree): about " in err
         assert "per pass over the outputs" in err and "choose a smaller N, or raise --max-states" in err
+
+
+def test_synthesis_is_refused_before_abstracting_with_the_whole_estimate(examples, capsys):
+    """The whole pipeline's estimate (labels, game, strategy) is checked before the abstraction is built."""
+    from shiftsynth.pipeline.guards import estimate_synthesis
+
+    spec = str(examples / "traffic_noisefree.toml")
+    est = estimate_synthesis(3**12, 17, 4)
+    limit_gb = (est.total - 2**20) / 2**30  # just below the estimate: refused
+    code = main(["synthesize", spec, "--N", "12", "--memory-limit", f"{limit_gb:.6f}", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 2 and doc["error"]["type"] == "CapacityError"
+    msg = doc["error"]["message"]
+    assert "--N" in msg and "synthesis on 3^12 = 531,441 abstract states with a 17-state automaton" in msg
+    assert "game on the product" in msg and "strategy and schedule" in msg and "raise --memory-limit GB" in msg
+    assert main(["synthesize", spec, "--N", "12", "--memory-limit", f"{limit_gb + 0.01:.6f}"]) == 0

@@ -49,9 +49,10 @@ class _Terminal(io.StringIO):
 
 
 def test_terminal_shows_the_running_stage(examples, monkeypatch):
-    """On a terminal the running stage is shown live (after a second), and nothing of it stays behind."""
+    """On a terminal the running stage is shown live (after DELAY), and nothing of it stays behind."""
     tty = _Terminal()
     monkeypatch.setattr(sys, "stderr", tty)
+    monkeypatch.setattr("shiftsynth.cli.progress.DELAY", 0.0)  # the check takes well under the default second now
     assert main(["abstract", str(examples / "traffic_noisefree.toml"), "--json"]) == 0
     drawn = tty.getvalue()
     assert "check: certificate and bisimulation conditions" in drawn and "0:00:0" in drawn  # description, elapsed time

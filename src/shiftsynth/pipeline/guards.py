@@ -8,6 +8,8 @@ limit (``--memory-limit GB`` for memory, ``--max-states S`` for work).
 * :func:`check_outputs` (before certifying): nonlinear outputs are integrated by
   RK4 over the whole prefix tree, in every pass over the outputs; the cost per
   state is measured on a small probe and extrapolated.
+* :func:`check_synthesis` (before abstracting): the whole synthesis, labels, the game
+  on the product and the strategy, at bytes per state measured by ``bench/scale.py``.
 * :func:`check_verify` (before exporting for Storm): the product model and
   Storm's copy of it, at bytes per state and choice measured on the 3^14 traffic
   product (8.4 GB peak for 8 x 3^14 product states and 3 choices each).
@@ -22,12 +24,21 @@ from typing import Any
 
 import numpy as np
 
-from shiftsynth.core.memory import MemoryEstimate, check_fits, format_count, max_states
+from shiftsynth.core.memory import BASE_BYTES, MemoryEstimate, check_fits, format_count, max_states
 from shiftsynth.core.spec import NonlinearDrift, Spec
 from shiftsynth.dynamics.outputs import one_step
 from shiftsynth.errors import CapacityError
 
-__all__ = ["NONLINEAR_MAX_STATES", "check_outputs", "check_verify", "estimate_verify", "locate", "nonlinear_seconds"]
+__all__ = [
+    "NONLINEAR_MAX_STATES",
+    "check_outputs",
+    "check_synthesis",
+    "check_verify",
+    "estimate_synthesis",
+    "estimate_verify",
+    "locate",
+    "nonlinear_seconds",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -38,6 +49,10 @@ PASSES = 5
 #: bytes per (state + choice) of the product model we build and of Storm's model and check, per state of the full
 #: product (automaton states kept x abstract states): ``verify`` on the 3^14 traffic product peaked at 8.4 GB
 OURS_BYTES, STORM_BYTES = 15, 40
+#: peak bytes of the game solver per product state (automaton states x abstract states) and of strategy and
+#: schedule extraction per abstract state, above the labels: measured by bench/scale.py on traffic_noisefree
+#: (a 17-state automaton, N = 14-18), with a margin of about 1.5
+SOLVE_BYTES, STRATEGY_BYTES = 2.0, 70.0
 
 
 def locate(err: CapacityError, spec: Spec, overrides: Mapping[str, Any]) -> CapacityError:
@@ -132,6 +147,63 @@ def check_outputs(spec: Spec, overrides: Mapping[str, Any]) -> None:
             "choose a smaller N, or raise --max-states"
         )
         raise locate(err, spec, overrides)
+
+
+def estimate_synthesis(n_states: int, n_automaton_states: int, n_props: int) -> MemoryEstimate:
+    """Peak memory of a synthesis (abstraction, game, strategy), an upper estimate from measured rates.
+
+    Parameters
+    ----------
+    n_states : int
+        Abstract states ``L^N``.
+    n_automaton_states : int
+    n_props : int
+        Propositions labelled (the label width).
+
+    Returns
+    -------
+    MemoryEstimate
+
+    Examples
+    --------
+    >>> estimate_synthesis(3**16, 17, 4).describe()
+    '4.22 GB (interpreter 200 MB, labels 41 MB, game on the product 1.38 GB, strategy and schedule 2.8 GB)'
+    """
+    label_bytes = 1 if n_props <= 8 else 2 if n_props <= 16 else 4 if n_props <= 32 else 8
+    return MemoryEstimate(
+        {
+            "interpreter": BASE_BYTES,
+            "labels": n_states * label_bytes,
+            "game on the product": int(n_states * n_automaton_states * SOLVE_BYTES),
+            "strategy and schedule": int(n_states * STRATEGY_BYTES),
+        }
+    )
+
+
+def check_synthesis(n_letters: int, N: int, n_automaton_states: int, n_props: int, *, spec: Spec, overrides: Mapping[str, Any]) -> MemoryEstimate:
+    """Refuse a synthesis whose estimated peak memory exceeds the limit (before abstracting), and log the plan.
+
+    Raises
+    ------
+    CapacityError
+        Naming the spec file and line of N (or ``--N``) and ``--memory-limit``.
+    """
+    states = n_letters**N
+    est = estimate_synthesis(states, n_automaton_states, n_props)
+    logger.info(
+        "plan: %d^%d = %s abstract states, product with %d automaton states: estimated peak %s",
+        n_letters,
+        N,
+        format_count(states),
+        n_automaton_states,
+        est.describe(),
+    )
+    what = f"synthesis on {n_letters}^{N} = {format_count(states)} abstract states with a {n_automaton_states}-state automaton"
+    try:
+        check_fits(est, what=what, suggestion="choose a smaller N")
+    except CapacityError as err:
+        raise locate(err, spec, overrides) from None
+    return est
 
 
 def estimate_verify(n_product_states: int, n_letters: int) -> MemoryEstimate:

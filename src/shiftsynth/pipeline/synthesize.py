@@ -19,6 +19,7 @@ from shiftsynth.core.strategy import Schedule
 from shiftsynth.errors import SpecError, UnsupportedError
 from shiftsynth.ltl import translate as _translate
 from shiftsynth.pipeline.abstract import Abstracted, abstract
+from shiftsynth.pipeline.guards import check_synthesis
 from shiftsynth.pipeline.initial import InitialChoice, choose_initial
 from shiftsynth.pipeline.prepare import Certified, SpecSource, certify
 from shiftsynth.pipeline.progress import SILENT, Progress
@@ -201,6 +202,7 @@ def synthesize(
     with meter.stage("translate"):
         aut = automaton_for(spec, formula=formula)
     text = formula if formula is not None else spec.specification.formula
+    check_synthesis(spec.inputs.n_letters, cert.N, aut.n_states, len(spec.propositions), spec=spec, overrides=overrides)
     progress.stage(f"abstract: {spec.inputs.n_letters}^{cert.N} symbolic states")
     with meter.stage("abstract"):
         ab = abstract(cert, keep_outputs=keep_outputs, progress=progress)
