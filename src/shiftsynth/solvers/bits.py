@@ -81,8 +81,8 @@ def _spread_table(L: int) -> np.ndarray:
     return np.packbits(rep, axis=1, bitorder="little")  # (256, L)
 
 
-def spread(P: np.ndarray, n: int, L: int) -> np.ndarray:
-    """Repeat every bit ``L`` times: ``out[i] = P[i // L]`` for ``i < n L`` (shape (m, n_words(n L)))."""
+def _spread_by_table(P: np.ndarray, n: int, L: int) -> np.ndarray:
+    """Reference :func:`spread`: a byte table (kept for tests and for ``L`` without a shift plan)."""
     m = P.shape[0]
     nbytes = (n + 7) // 8
     by = np.ascontiguousarray(P).view(np.uint8)[:, :nbytes]
@@ -92,6 +92,64 @@ def spread(P: np.ndarray, n: int, L: int) -> np.ndarray:
     k = min(total, out_bytes.shape[1])
     out[:, :k] = out_bytes[:, :k]
     res = out.view(np.uint64)
+    r = (n * L) % 64
+    if r:
+        res[:, -1] &= np.uint64((1 << r) - 1)
+    return res
+
+
+@cache
+def _dilate_table(L: int) -> tuple[int, np.ndarray]:
+    """``k = min(16, 64 // L)`` and the table: ``k``-bit value ``v`` -> the word with bit ``i`` of ``v`` at bits ``L i .. L i + L - 1``."""
+    k = min(16, 64 // L)
+    v = np.arange(1 << k, dtype=np.uint64)
+    out = np.zeros(1 << k, np.uint64)
+    fill = np.uint64((1 << L) - 1)
+    for i in range(k):
+        out |= (((v >> np.uint64(i)) & np.uint64(1)) * fill) << np.uint64(L * i)
+    return k, out
+
+
+#: input words spread per block (the block's temporaries stay in cache)
+_BLOCK = 1 << 16
+
+
+def _spread_block(src: np.ndarray, out: np.ndarray, L: int) -> None:
+    """Spread the 1-D words ``src`` into ``out`` (shape (len(src), L)), ``k`` bits at a time by table."""
+    k, table = _dilate_table(L)
+    x, y = np.empty_like(src), np.empty_like(src)
+    low = np.uint64((1 << k) - 1)
+    for start in range(0, 64, k):
+        np.right_shift(src, np.uint64(start), out=x)
+        x &= low
+        np.take(table, x, out=y)
+        w, s = divmod(start * L, 64)
+        if not s:
+            out[:, w] |= y
+            continue
+        np.left_shift(y, np.uint64(s), out=x)
+        out[:, w] |= x
+        if s + k * L > 64 and w + 1 < L:
+            y >>= np.uint64(64 - s)
+            out[:, w + 1] |= y
+
+
+def spread(P: np.ndarray, n: int, L: int) -> np.ndarray:
+    """Repeat every bit ``L`` times: ``out[i] = P[i // L]`` for ``i < n L`` (shape (m, n_words(n L))).
+
+    Word ``w`` of the input becomes words ``L w .. L w + L - 1`` of the output: its bits are cut
+    into chunks of ``k = min(16, 64 // L)``, each chunk looked up in a table of dilated words
+    (:func:`_dilate_table`) and placed at its offset; blocks of ``2^16`` words keep it in cache.
+    """
+    m, nw_in = P.shape[0], n_words(n)
+    if L == 1:
+        return np.ascontiguousarray(P[:, :nw_in]).copy()
+    src = np.ascontiguousarray(P[:, :nw_in]).reshape(-1)
+    out = np.zeros((m * nw_in, L), np.uint64)
+    for lo in range(0, len(src), _BLOCK):
+        hi = min(lo + _BLOCK, len(src))
+        _spread_block(src[lo:hi], out[lo:hi], L)
+    res = np.ascontiguousarray(out.reshape(m, nw_in * L)[:, : n_words(n * L)])
     r = (n * L) % 64
     if r:
         res[:, -1] &= np.uint64((1 << r) - 1)

@@ -92,7 +92,7 @@ def preference_values(
     if start_x is None:
         reach = inW
     else:
-        reach = _reach(arena, np.asarray(start_x, bool)[arena.perm] & inW, allowed)
+        reach = _reach(arena, arena.to_little(np.asarray(start_x, bool)) & inW, allowed)
     V = np.where(inW, np.int16(0), _LOW).astype(np.int16)
     bound, best_h = np.inf, 0
     w = np.asarray(weight, np.int16)
@@ -129,6 +129,4 @@ def preference_values(
         if bound <= 0 or stable >= _K:
             break
     Vf = np.where(V >= 0, V.astype(np.float32), np.float32(-np.inf))
-    Vx = np.empty_like(Vf)
-    Vx[arena.perm] = Vf
-    return Vx, float(min(bound, 1.0)), best_h
+    return arena.to_big(Vf), float(min(bound, 1.0)), best_h

@@ -48,7 +48,7 @@ from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers.bits import bit_range, n_words, pack, spread, unpack, valid_mask
 
-__all__ = ["ShiftProductArena", "digit_reversal", "mode_letters", "output_letters", "trace_letters"]
+__all__ = ["ShiftProductArena", "digit_reversal", "mode_letters", "output_letters", "reverse_digits", "trace_letters"]
 
 
 def _project(labels: np.ndarray, ab: Abstraction, prop_names: Sequence[str], kinds: set) -> np.ndarray:
@@ -122,6 +122,32 @@ def digit_reversal(L: int, N: int) -> np.ndarray:
     return perm
 
 
+def reverse_digits(A: np.ndarray, L: int, N: int) -> np.ndarray:
+    """``A`` reordered along its last axis (length ``L^N``) by digit reversal: ``out[..., y] = A[..., perm[y]]``.
+
+    The same as indexing with :func:`digit_reversal` (an involution, so it converts both ways),
+    without an index array over all states: with ``N = a + b``, ``x = hi L^b + lo`` has
+    ``y = rev_b(lo) L^a + rev_a(hi)``, so the result is the transpose of ``A`` with the small
+    reversals ``rev_a``, ``rev_b`` applied to its rows and columns.
+
+    Examples
+    --------
+    >>> A = np.arange(27)
+    >>> bool(np.array_equal(reverse_digits(A, 3, 3), A[digit_reversal(3, 3)]))
+    True
+    """
+    a = N // 2
+    b = N - a
+    lead = A.shape[:-1]
+    A3 = A.reshape(-1, L**a, L**b)
+    T = np.take(A3[:, digit_reversal(L, a)], digit_reversal(L, b), axis=2)
+    out = np.empty((T.shape[0], L**b, L**a), A.dtype)
+    for r in range(T.shape[0]):  # transposed in bands of 256 rows: reads and writes stay in cache
+        for i in range(0, L**a, 256):
+            out[r, :, i : i + 256] = T[r, i : i + 256].T
+    return out.reshape(*lead, L**N)
+
+
 def _kept_states(delta: np.ndarray, initial: int, occurring: np.ndarray) -> np.ndarray:
     keep, frontier = {initial}, [initial]
     while frontier:
@@ -179,7 +205,6 @@ class ShiftProductArena:
         self.initial_q = int(row[aut.initial])
         self.delta_kept = row[np.asarray(aut.delta)[self.q_index]]
         self.rejecting = np.asarray(aut.rejecting)[self.q_index]
-        self.perm = digit_reversal(self.L, self.N)  # perm[y] = x
         self.nw = n_words(self.n_x)
         self._valid = valid_mask(self.n_x)
         self._pairs = [(i, int(o), int(m)) for i, o in enumerate(self.o_values) for m in self.m_values]
@@ -187,21 +212,36 @@ class ShiftProductArena:
         # block mask of the targets whose newest input has mode valuation m
         newest = np.repeat(self.mode_letter, self.R)  # little-endian: y' // R is the newest input
         self._mmask = {int(m): pack((newest == m)[None])[0] for m in self.m_values}
-        self._yofx = None
 
     def _output_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """Per output valuation: the states with it, and the edges (targets) with a source having it."""
-        o_y = np.searchsorted(self.o_values, self.out_letter[self.perm]).astype(np.uint16)
+        o_y = self.to_little(np.searchsorted(self.o_values, self.out_letter).astype(np.uint8 if self.n_o <= 256 else np.uint16))
         omask = np.empty((self.n_o, self.nw), np.uint64)
         evalid = np.empty((self.n_o, self.nw), np.uint64)
         for i in range(self.n_o):
             has = o_y == i
             omask[i] = pack(has[None])[0]
-            some = has.reshape(self.R, self.L).any(axis=1)  # some source of block position j has output i
+            h2 = has.reshape(self.R, self.L)
+            some = h2[:, 0].copy()  # some source of block position j has output i
+            for d in range(1, self.L):
+                some |= h2[:, d]
             evalid[i] = pack(np.tile(some, self.L)[None])[0]
         return omask, evalid
 
     # -- representation -------------------------------------------------------------
+    @property
+    def perm(self) -> np.ndarray:
+        """``perm[y] = x`` (int64 over all shift states: for small arenas; the arena itself uses :meth:`to_little`)."""
+        return digit_reversal(self.L, self.N)
+
+    def to_little(self, A: np.ndarray) -> np.ndarray:
+        """Arrays over big-endian ``x`` (last axis) reordered to little-endian ``y``: ``A[..., perm]``."""
+        return reverse_digits(A, self.L, self.N)
+
+    def to_big(self, A: np.ndarray) -> np.ndarray:
+        """Arrays over little-endian ``y`` (last axis) reordered to big-endian ``x``: the inverse of :meth:`to_little`."""
+        return reverse_digits(A, self.L, self.N)
+
     @property
     def shape(self) -> tuple[int, int]:
         return (self.n_q, self.nw)
@@ -231,15 +271,11 @@ class ShiftProductArena:
 
     def to_bool(self, Z: np.ndarray) -> np.ndarray:
         """Boolean array over ``(q, x)`` (big-endian shift index) of a packed set."""
-        B = unpack(Z, self.n_x)
-        if self._yofx is None:
-            self._yofx = np.empty(self.n_x, np.int64)
-            self._yofx[self.perm] = np.arange(self.n_x)
-        return B[:, self._yofx]
+        return self.to_big(unpack(Z, self.n_x))
 
     def from_bool(self, B: np.ndarray) -> np.ndarray:
         """Packed set of a boolean array over ``(q, x)``."""
-        return pack(np.asarray(B, bool)[:, self.perm])
+        return pack(self.to_little(np.asarray(B, bool)))
 
     def collapse(self, P: np.ndarray) -> np.ndarray:
         """State rows from per-edge-row candidates: ``OR_o (states with out = o) & P[(q, o)]``."""

@@ -72,7 +72,7 @@ def _strategy(arena, aut, kind, win_p, layers, moves, weight=None, value=None, p
     marks = np.asarray(aut.marks)[arena.q_index]
     sk = {"safety": "safety", "buchi": "buchi", "generalized-buchi": "buchi"}.get(kind, kind)
     stacked = arena.stack_layers(layers) if layers and all(layers) else None
-    moves_y = None if moves is None else moves[:, arena.perm]
+    moves_y = None if moves is None else arena.to_little(moves)
     return Strategy(
         kind=sk,
         N=arena.N,
