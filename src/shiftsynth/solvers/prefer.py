@@ -86,6 +86,130 @@ def preference_values(
         ``V_H`` per shift state (big-endian order), ``-inf`` outside the projection of W.
     bound : float
     best_h : int
+
+    Notes
+    -----
+    When every state of the projection of ``W`` has an allowed edge (true of a winning region),
+    every ``V_h`` is defined there, ``0 <= V_h <= h`` fits ``int8`` and ``V_h - V_(h-1)`` is 0 or
+    1 (extend a best path by one step, or drop its last one). The increments ``V_h - V_(h-k)``
+    are then sums of the last ``k`` of these bits, kept as packed bit planes and added as
+    bit-sliced counters (:func:`_window_maxima`). The numbers are those of
+    :func:`_preference_values_reference`, which runs instead when the premise fails.
+    """
+    allowed = _allowed(arena, W)
+    inW = unpack(np.bitwise_or.reduce(W, axis=0)[None], arena.n_x)[0].copy()
+    some = allowed[0].copy()
+    for al in allowed[1:]:
+        some |= al
+    w = np.asarray(weight, bool)
+    if np.any(inW & ~some) or w.shape != (arena.L,):
+        return _preference_values_reference(arena, W, weight, horizon=horizon, start_x=start_x)
+    if start_x is None:
+        reach = inW
+    else:
+        reach = _reach(arena, arena.to_little(np.asarray(start_x, bool)) & inW, allowed)
+    if not reach.any():
+        return np.full(arena.n_x, -np.inf, np.float32), 0.0, 0
+    V, bound, best_h = _iterate(arena, inW, reach, allowed, w.astype(np.int8), min(horizon, 127))
+    Vf = np.where(V >= 0, V.astype(np.float32), np.float32(-np.inf))
+    return arena.to_big(Vf), float(min(bound, 1.0)), best_h
+
+
+def _caps(allowed: list[np.ndarray], R: int, L: int) -> list[np.ndarray]:
+    """Per letter: ``int8`` caps (127 allowed, -128 not) in column order ``(d, j)`` for ``y = j L + d``."""
+    return [np.where(al, np.int8(127), np.int8(-128)).reshape(R, L).T.copy() for al in allowed]
+
+
+def _step(V: np.ndarray, caps: list[np.ndarray], w: np.ndarray, R: int, L: int) -> np.ndarray:
+    """``V_h(j L + d) = max`` over allowed ``a`` of ``w[a] + V_(h-1)(a R + j)`` (``-128`` where none)."""
+    cols = np.full((L, R), np.int8(-128))
+    tmp = np.empty(R, np.int8)
+    for a in range(L):
+        M = V[a * R : (a + 1) * R] + w[a]
+        for d in range(L):
+            np.minimum(M, caps[a][d], out=tmp)
+            np.maximum(cols[d], tmp, out=cols[d])
+    out = np.empty((R, L), np.int8)
+    for d in range(L):
+        out[:, d] = cols[d]
+    return out.reshape(-1)
+
+
+def _iterate(arena, inW, reach, allowed, w, horizon: int) -> tuple[np.ndarray, float, int]:
+    """The value iteration of :func:`preference_values` on ``int8`` values; returns ``(V_H, bound, best_h)``."""
+    R, L = arena.R, arena.L
+    caps = _caps(allowed, R, L)
+    reach_cap = np.where(reach, np.int8(127), np.int8(-128))
+    V = np.where(inW, np.int8(0), np.int8(-128))
+    bound, best_h, stable = np.inf, 0, 0
+    planes: list[np.ndarray] = []  # packed V_t - V_(t-1) on reach, newest first (at most _K)
+    for h in range(1, horizon + 1):
+        Vn = _step(V, caps, w, R, L)
+        b = float(np.minimum(Vn, reach_cap).max()) / h  # the block bound max V_h / h over reach
+        planes = [np.packbits((Vn != V) & reach, bitorder="little"), *planes[: _K - 1]]
+        for k, inc in enumerate(_window_maxima(planes, min(h - 1, _K)), start=1):
+            b = min(b, float(inc) / k)
+        V = Vn
+        if b < bound - 1e-12:
+            bound, best_h, stable = b, h, 0
+        else:
+            stable += 1
+        if bound <= 0 or stable >= _K:
+            break
+    return V, bound, best_h
+
+
+def _window_maxima(planes: list[np.ndarray], kmax: int) -> list[int]:
+    """``max`` over positions of ``planes[0] + ... + planes[k-1]`` for ``k = 1 .. kmax`` (bit-sliced counters).
+
+    Each sum exceeds the previous one by at most 1, so only "does some position reach ``best + 1``"
+    is asked, as an AND of the counter's planes (or their complements).
+    """
+    if kmax <= 0:
+        return []
+    width = kmax.bit_length()
+    counter = [np.zeros_like(planes[0]) for _ in range(width)]
+    out, best = [], 0
+    for k in range(kmax):
+        carry = planes[k].copy()
+        for c in counter:
+            nxt = c & carry
+            c ^= carry
+            carry = nxt
+        target = best + 1
+        hit = counter[0].copy() if target & 1 else ~counter[0]
+        for i in range(1, width):
+            hit &= counter[i] if (target >> i) & 1 else ~counter[i]
+        if hit.any():
+            best = target
+        out.append(best)
+    return out
+
+
+def _preference_values_reference(
+    arena: ShiftProductArena, W: np.ndarray, weight: np.ndarray, *, horizon: int, start_x: np.ndarray | None = None
+) -> tuple[np.ndarray, float, int]:
+    """The first implementation of :func:`preference_values` (int16 values, a history of 12 value arrays).
+
+    Kept as the reference the fast path is tested and benchmarked against, and as the fallback
+    where the fast path's premise (the projection of ``W`` is closed under allowed edges) fails.
+
+    Parameters
+    ----------
+    arena : ShiftProductArena
+    W : packed winning region
+    weight : ndarray of bool, shape (L,)
+        Preferred letters.
+    horizon : int
+    start_x : ndarray of bool, shape (n_x,), optional
+        Initial shift states (big-endian); the bound is taken over what they reach.
+
+    Returns
+    -------
+    V : ndarray of float32, shape (n_x,)
+        ``V_H`` per shift state (big-endian order), ``-inf`` outside the projection of W.
+    bound : float
+    best_h : int
     """
     allowed = _allowed(arena, W)
     inW = unpack(np.bitwise_or.reduce(W, axis=0)[None], arena.n_x)[0].copy()
