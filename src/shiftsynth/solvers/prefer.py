@@ -50,19 +50,23 @@ def _allowed(arena, W: np.ndarray) -> list[np.ndarray]:
 
 
 def _reach(arena, start: np.ndarray, allowed: list[np.ndarray]) -> np.ndarray:
+    """Shift states (little-endian) reachable from ``start`` along allowed edges.
+
+    While the frontier is small (at most ``n_x / 64`` states) it is followed as an index array;
+    then whole-array steps finish the same least fixpoint.
+    """
     S = start.copy()
     R, L = arena.R, arena.L
-    while True:
-        nxt = np.zeros(arena.n_x, bool)
-        for a, ok in enumerate(allowed):
-            X = (S & ok).reshape(R, L)
-            blk = nxt[a * R : (a + 1) * R]
-            for d in range(L):  # OR of the column views: faster than a reduction over a short axis
-                blk |= X[:, d]
-        Sn = S | nxt
-        if np.array_equal(Sn, S):
+    cap = max(arena.n_x // 64, 1)
+    if np.count_nonzero(S) <= cap:
+        frontier = np.flatnonzero(S)
+        while 0 < len(frontier) <= cap:
+            nxt = np.unique(np.concatenate([a * R + frontier[ok[frontier]] // L for a, ok in enumerate(allowed)]))
+            frontier = nxt[~S[nxt]]
+            S[frontier] = True
+        if not len(frontier):
             return S
-        S = Sn
+    return _reach_dense(arena, S, allowed)
 
 
 def preference_values(
@@ -186,6 +190,23 @@ def _window_maxima(planes: list[np.ndarray], kmax: int) -> list[int]:
     return out
 
 
+def _reach_dense(arena, start: np.ndarray, allowed: list[np.ndarray]) -> np.ndarray:
+    """The first implementation of :func:`_reach` (whole-array steps only), for the reference."""
+    S = start.copy()
+    R, L = arena.R, arena.L
+    while True:
+        nxt = np.zeros(arena.n_x, bool)
+        for a, ok in enumerate(allowed):
+            X = (S & ok).reshape(R, L)
+            blk = nxt[a * R : (a + 1) * R]
+            for d in range(L):  # OR of the column views: faster than a reduction over a short axis
+                blk |= X[:, d]
+        Sn = S | nxt
+        if np.array_equal(Sn, S):
+            return S
+        S = Sn
+
+
 def _preference_values_reference(
     arena: ShiftProductArena, W: np.ndarray, weight: np.ndarray, *, horizon: int, start_x: np.ndarray | None = None
 ) -> tuple[np.ndarray, float, int]:
@@ -216,7 +237,7 @@ def _preference_values_reference(
     if start_x is None:
         reach = inW
     else:
-        reach = _reach(arena, arena.to_little(np.asarray(start_x, bool)) & inW, allowed)
+        reach = _reach_dense(arena, arena.to_little(np.asarray(start_x, bool)) & inW, allowed)
     V = np.where(inW, np.int16(0), _LOW).astype(np.int16)
     bound, best_h = np.inf, 0
     w = np.asarray(weight, np.int16)

@@ -54,11 +54,12 @@ __all__ = ["ShiftProductArena", "digit_reversal", "mode_letters", "output_letter
 def _project(labels: np.ndarray, ab: Abstraction, prop_names: Sequence[str], kinds: set) -> np.ndarray:
     """Automaton letter bits (uint16) of label bitmasks over the abstraction's propositions."""
     out = np.zeros(labels.shape, np.uint16)
-    lab = labels.astype(np.uint64)
+    lab = np.asarray(labels)
+    one = lab.dtype.type(1)
     for i, name in enumerate(prop_names):
         if name in kinds:
-            src = ab.prop_names.index(name)
-            out |= ((lab >> np.uint64(src)) & np.uint64(1)).astype(np.uint16) << np.uint16(i)
+            src = lab.dtype.type(ab.prop_names.index(name))
+            out |= ((lab >> src) & one).astype(np.uint16) << np.uint16(i)
     return out
 
 
@@ -193,7 +194,9 @@ class ShiftProductArena:
         self.R = self.n_x // self.L
         self.out_letter = output_letters(ab, aut.prop_names)
         self.mode_letter = mode_letters(ab, aut.prop_names)
-        self.o_values = np.unique(self.out_letter)
+        seen = np.zeros(1 << 16, bool)  # the distinct letters without sorting all states
+        seen[self.out_letter] = True
+        self.o_values = np.flatnonzero(seen).astype(np.uint16)
         self.m_values = np.unique(self.mode_letter)
         self.n_o = len(self.o_values)
         occurring = np.unique(self.o_values[:, None] | self.m_values[None, :])  # every state takes every input
@@ -212,6 +215,7 @@ class ShiftProductArena:
         # block mask of the targets whose newest input has mode valuation m
         newest = np.repeat(self.mode_letter, self.R)  # little-endian: y' // R is the newest input
         self._mmask = {int(m): pack((newest == m)[None])[0] for m in self.m_values}
+        self._bw: list | None = None
 
     def _output_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """Per output valuation: the states with it, and the edges (targets) with a source having it."""
@@ -327,7 +331,38 @@ class ShiftProductArena:
 
     # -- the two operations ---------------------------------------------------------------
     def lift(self, Z: np.ndarray) -> np.ndarray:
-        """Edges whose target is in ``Z``."""
+        """Edges whose target is in ``Z``: on the block of letter ``a``, row ``(q, o)`` is ``Z[delta[q, o | mode(a)]]``.
+
+        Copied block by block (only the words a block shares with its neighbours are masked), the
+        same as ``OR_m Z[delta[q, o | m]] & (blocks of mode m)`` (:meth:`_lift_by_masks`).
+        """
+        out = self.empty_edges().reshape(self.n_q, self.n_o, self.nw)
+        for i, o in enumerate(self.o_values):
+            for a, (w0, w1, first, last) in enumerate(self._block_words()):
+                rows = self.delta_kept[:, int(o) | int(self.mode_letter[a])]
+                out[:, i, w0 + 1 : w1 - 1] = Z[rows, w0 + 1 : w1 - 1]
+                out[:, i, w0] |= Z[rows, w0] & first
+                if w1 - 1 > w0:
+                    out[:, i, w1 - 1] |= Z[rows, w1 - 1] & last
+        return out.reshape(self.n_e, self.nw)
+
+    def _block_words(self) -> list[tuple[int, int, np.uint64, np.uint64]]:
+        """Per letter ``a``: the words ``[w0, w1)`` of its target block ``[a R, (a+1) R)`` and the masks of the end words."""
+        if self._bw is None:
+            bw = []
+            for a in range(self.L):
+                lo, hi = a * self.R, (a + 1) * self.R  # bits [lo, hi)
+                w0, w1 = lo // 64, (hi + 63) // 64
+                first = np.uint64((0xFFFFFFFFFFFFFFFF << (lo % 64)) & 0xFFFFFFFFFFFFFFFF)
+                last = np.uint64((1 << (hi % 64)) - 1 if hi % 64 else 0xFFFFFFFFFFFFFFFF)
+                if w1 - 1 == w0:
+                    first &= last
+                bw.append((w0, w1, first, last))
+            self._bw = bw
+        return self._bw
+
+    def _lift_by_masks(self, Z: np.ndarray) -> np.ndarray:
+        """The first implementation of :meth:`lift` (whole rows AND block masks), for tests."""
         out = self.empty_edges().reshape(self.n_q, self.n_o, self.nw)
         for i, o, m in self._pairs:
             out[:, i] |= Z[self.delta_kept[:, o | m]] & self._mmask[m]
