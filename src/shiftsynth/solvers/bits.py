@@ -143,13 +143,14 @@ def spread(P: np.ndarray, n: int, L: int) -> np.ndarray:
     """
     m, nw_in = P.shape[0], n_words(n)
     if L == 1:
-        return np.ascontiguousarray(P[:, :nw_in]).copy()
-    src = np.ascontiguousarray(P[:, :nw_in]).reshape(-1)
-    out = np.zeros((m * nw_in, L), np.uint64)
-    for lo in range(0, len(src), _BLOCK):
-        hi = min(lo + _BLOCK, len(src))
-        _spread_block(src[lo:hi], out[lo:hi], L)
-    res = np.ascontiguousarray(out.reshape(m, nw_in * L)[:, : n_words(n * L)])
+        res = np.array(P[:, :nw_in], np.uint64, order="C")
+    else:
+        src = np.ascontiguousarray(P[:, :nw_in]).reshape(-1)
+        out = np.zeros((m * nw_in, L), np.uint64)
+        for lo in range(0, len(src), _BLOCK):
+            hi = min(lo + _BLOCK, len(src))
+            _spread_block(src[lo:hi], out[lo:hi], L)
+        res = np.ascontiguousarray(out.reshape(m, nw_in * L)[:, : n_words(n * L)])
     r = (n * L) % 64
     if r:
         res[:, -1] &= np.uint64((1 << r) - 1)
