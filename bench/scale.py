@@ -31,6 +31,8 @@ def run(N: int) -> dict:
     """One whole-process run at window N: wall seconds, peak bytes and the run's JSON."""
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONPATH=str(ROOT / "src"))
     cmd = [sys.executable, "-m", "shiftsynth", "synthesize", str(SPEC), "--N", str(N), "--json"]
+    if 3**N > 3**16:  # above check's default pass budget (3^16 states per pass over the outputs)
+        cmd += ["--max-states", str(3**N)]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
     out = proc.stdout.read() if proc.stdout else b""

@@ -49,10 +49,10 @@ PASSES = 5
 #: bytes per (state + choice) of the product model we build and of Storm's model and check, per state of the full
 #: product (automaton states kept x abstract states): ``verify`` on the 3^14 traffic product peaked at 8.4 GB
 OURS_BYTES, STORM_BYTES = 15, 40
-#: peak bytes of the game solver per product state (automaton states x abstract states) and of strategy and
-#: schedule extraction per abstract state, above the labels: measured by bench/scale.py on traffic_noisefree
-#: (a 17-state automaton, N = 14-18), with a margin of about 1.5
-SOLVE_BYTES, STRATEGY_BYTES = 2.0, 70.0
+#: peak bytes, above the interpreter and the labels, of the game solver per product state (automaton states x
+#: abstract states) and of strategy and schedule extraction per abstract state (the solver's results included):
+#: measured by bench/scale.py on traffic_noisefree (17 automaton states, N = 16: 1.28 and 26.5), times 1.5
+SOLVE_BYTES, STRATEGY_BYTES = 1.9, 40.0
 
 
 def locate(err: CapacityError, spec: Spec, overrides: Mapping[str, Any]) -> CapacityError:
@@ -167,17 +167,14 @@ def estimate_synthesis(n_states: int, n_automaton_states: int, n_props: int) -> 
     Examples
     --------
     >>> estimate_synthesis(3**16, 17, 4).describe()
-    '4.22 GB (interpreter 200 MB, labels 41 MB, game on the product 1.38 GB, strategy and schedule 2.8 GB)'
+    '1.84 GB (interpreter 200 MB, labels 41.1 MB, strategy and schedule 1.6 GB)'
     """
     label_bytes = 1 if n_props <= 8 else 2 if n_props <= 16 else 4 if n_props <= 32 else 8
-    return MemoryEstimate(
-        {
-            "interpreter": BASE_BYTES,
-            "labels": n_states * label_bytes,
-            "game on the product": int(n_states * n_automaton_states * SOLVE_BYTES),
-            "strategy and schedule": int(n_states * STRATEGY_BYTES),
-        }
-    )
+    game = int(n_states * n_automaton_states * SOLVE_BYTES)
+    strategy = int(n_states * STRATEGY_BYTES)
+    # the stages run one after the other: the peak is the larger of the two (the strategy's figure includes the game's results)
+    stage = {"game on the product": game} if game >= strategy else {"strategy and schedule": strategy}
+    return MemoryEstimate({"interpreter": BASE_BYTES, "labels": n_states * label_bytes, **stage})
 
 
 def check_synthesis(n_letters: int, N: int, n_automaton_states: int, n_props: int, *, spec: Spec, overrides: Mapping[str, Any]) -> MemoryEstimate:

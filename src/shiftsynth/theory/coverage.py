@@ -63,7 +63,7 @@ class Scan:
 def scan_chunks(
     chunks: Iterable[tuple[int, np.ndarray]], n_states: int, is_related: Callable[[np.ndarray], np.ndarray], win: np.ndarray | None
 ) -> Scan:
-    """:class:`Scan` from ``(start, distances)`` chunks covering ``0 .. n_states - 1`` in order.
+    """:class:`Scan` from ``(start, distances)`` chunks covering ``0 .. n_states - 1`` once each, in any order.
 
     Only the ``related`` booleans are kept: memory is one byte per state plus one chunk.
     """
@@ -91,8 +91,8 @@ def _better(cur: Nearest | None, d: np.ndarray, start: int, mask: np.ndarray | N
     else:
         idx = np.flatnonzero(mask)
         i = int(idx[np.argmin(d[idx])]) if idx.size else -1
-    if i < 0 or (cur is not None and not d[i] < cur.distance):
-        return cur
+    if i < 0 or (cur is not None and (cur.distance, cur.state) <= (float(d[i]), start + i)):
+        return cur  # ties go to the lowest index whatever the order of the chunks
     return Nearest(start + i, float(d[i]))
 
 
@@ -103,7 +103,7 @@ class Relatedness:
     Parameters
     ----------
     chunks : callable
-        Returns a fresh iterator of ``(start, distances)`` covering every state in index order: P-weighted
+        Returns a fresh iterator of ``(start, distances)`` covering every state once (in any order): P-weighted
         squared distance, infinity-norm distance, or the certified tube precision from x0, per relation kind.
     n_states : int
     threshold : float or None

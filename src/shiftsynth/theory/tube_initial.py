@@ -218,8 +218,12 @@ class InitialWindows:
             out[g * block : (g + step) * block] = _abs_max_rows(c, heads[g : g + step], B).ravel()
         return out + self.fp[k]
 
+    def _finish(self, total: np.ndarray, e0norm: np.ndarray) -> np.ndarray:
+        dist = np.maximum(total + self.nu, self.J)
+        return np.minimum(dist, self.eps0 + self.tube.c1 * e0norm * (1 + 1e-12))
+
     def chunk(self, h: int) -> np.ndarray:
-        """The certified precision of the windows ``[h R, (h + 1) R)``."""
+        """The certified precision of the windows ``[h R, (h + 1) R)`` (random access; :meth:`chunks` reuses work)."""
         total, e0norm = self._tail, self._e0_single
         for k in range(self.d):
             per = self._leading_norms(k, h)
@@ -227,13 +231,28 @@ class InitialWindows:
                 e0norm = per
             total = np.maximum(total, per)
         assert e0norm is not None
-        dist = np.maximum(total + self.nu, self.J)
-        return np.minimum(dist, self.eps0 + self.tube.c1 * e0norm * (1 + 1e-12))
+        return self._finish(total, e0norm)
 
     def chunks(self):
-        """Yield ``(start, distances)`` over all windows, in index order."""
-        for h in range(self.tube.L**self.d):
-            yield h * self.R, self.chunk(h)
+        """Yield ``(start, distances)`` for every chunk, each exactly once (not in index order).
+
+        ``||m_k||`` for ``1 <= k < d`` does not depend on the chunk's oldest input ``u_1``: their maximum is
+        computed once per ``u_2..u_d`` and shared by the ``L`` chunks that differ in ``u_1``, so all chunks cost
+        ``L^N (1 + (d - 1) / L)`` norms instead of ``d L^N``. Values equal :meth:`chunk`'s (max is exact).
+        """
+        L, d = self.tube.L, self.d
+        if d == 0:
+            yield 0, self.chunk(0)
+            return
+        per = L ** (d - 1)
+        for rest in range(per):  # the digits u_2..u_d; u_1 = 0 in ``rest`` itself
+            later = self._tail
+            for k in range(1, d):
+                later = np.maximum(later, self._leading_norms(k, rest))
+            for u1 in range(L):
+                h = u1 * per + rest
+                e0norm = self._leading_norms(0, h)
+                yield h * self.R, self._finish(np.maximum(e0norm, later), e0norm)
 
 
 def _abs_max_rows(c: np.ndarray, heads: np.ndarray, B: np.ndarray) -> np.ndarray:
