@@ -48,17 +48,18 @@ from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers.bits import bit_range, n_words, pack, spread, unpack, valid_mask
 
-__all__ = ["ShiftProductArena", "digit_reversal", "mode_letters", "output_letters", "trace_letters"]
+__all__ = ["ShiftProductArena", "digit_reversal", "mode_letters", "output_letters", "reverse_digits", "trace_letters"]
 
 
 def _project(labels: np.ndarray, ab: Abstraction, prop_names: Sequence[str], kinds: set) -> np.ndarray:
     """Automaton letter bits (uint16) of label bitmasks over the abstraction's propositions."""
     out = np.zeros(labels.shape, np.uint16)
-    lab = labels.astype(np.uint64)
+    lab = np.asarray(labels)
+    one = lab.dtype.type(1)
     for i, name in enumerate(prop_names):
         if name in kinds:
-            src = ab.prop_names.index(name)
-            out |= ((lab >> np.uint64(src)) & np.uint64(1)).astype(np.uint16) << np.uint16(i)
+            src = lab.dtype.type(ab.prop_names.index(name))
+            out |= ((lab >> src) & one).astype(np.uint16) << np.uint16(i)
     return out
 
 
@@ -122,6 +123,32 @@ def digit_reversal(L: int, N: int) -> np.ndarray:
     return perm
 
 
+def reverse_digits(A: np.ndarray, L: int, N: int) -> np.ndarray:
+    """``A`` reordered along its last axis (length ``L^N``) by digit reversal: ``out[..., y] = A[..., perm[y]]``.
+
+    The same as indexing with :func:`digit_reversal` (an involution, so it converts both ways),
+    without an index array over all states: with ``N = a + b``, ``x = hi L^b + lo`` has
+    ``y = rev_b(lo) L^a + rev_a(hi)``, so the result is the transpose of ``A`` with the small
+    reversals ``rev_a``, ``rev_b`` applied to its rows and columns.
+
+    Examples
+    --------
+    >>> A = np.arange(27)
+    >>> bool(np.array_equal(reverse_digits(A, 3, 3), A[digit_reversal(3, 3)]))
+    True
+    """
+    a = N // 2
+    b = N - a
+    lead = A.shape[:-1]
+    A3 = A.reshape(-1, L**a, L**b)
+    T = np.take(A3[:, digit_reversal(L, a)], digit_reversal(L, b), axis=2)
+    out = np.empty((T.shape[0], L**b, L**a), A.dtype)
+    for r in range(T.shape[0]):  # transposed in bands of 256 rows: reads and writes stay in cache
+        for i in range(0, L**a, 256):
+            out[r, :, i : i + 256] = T[r, i : i + 256].T
+    return out.reshape(*lead, L**N)
+
+
 def _kept_states(delta: np.ndarray, initial: int, occurring: np.ndarray) -> np.ndarray:
     keep, frontier = {initial}, [initial]
     while frontier:
@@ -167,7 +194,9 @@ class ShiftProductArena:
         self.R = self.n_x // self.L
         self.out_letter = output_letters(ab, aut.prop_names)
         self.mode_letter = mode_letters(ab, aut.prop_names)
-        self.o_values = np.unique(self.out_letter)
+        seen = np.zeros(1 << 16, bool)  # the distinct letters without sorting all states
+        seen[self.out_letter] = True
+        self.o_values = np.flatnonzero(seen).astype(np.uint16)
         self.m_values = np.unique(self.mode_letter)
         self.n_o = len(self.o_values)
         occurring = np.unique(self.o_values[:, None] | self.m_values[None, :])  # every state takes every input
@@ -179,7 +208,6 @@ class ShiftProductArena:
         self.initial_q = int(row[aut.initial])
         self.delta_kept = row[np.asarray(aut.delta)[self.q_index]]
         self.rejecting = np.asarray(aut.rejecting)[self.q_index]
-        self.perm = digit_reversal(self.L, self.N)  # perm[y] = x
         self.nw = n_words(self.n_x)
         self._valid = valid_mask(self.n_x)
         self._pairs = [(i, int(o), int(m)) for i, o in enumerate(self.o_values) for m in self.m_values]
@@ -187,21 +215,37 @@ class ShiftProductArena:
         # block mask of the targets whose newest input has mode valuation m
         newest = np.repeat(self.mode_letter, self.R)  # little-endian: y' // R is the newest input
         self._mmask = {int(m): pack((newest == m)[None])[0] for m in self.m_values}
-        self._yofx = None
+        self._bw: list | None = None
 
     def _output_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """Per output valuation: the states with it, and the edges (targets) with a source having it."""
-        o_y = np.searchsorted(self.o_values, self.out_letter[self.perm]).astype(np.uint16)
+        o_y = self.to_little(np.searchsorted(self.o_values, self.out_letter).astype(np.uint8 if self.n_o <= 256 else np.uint16))
         omask = np.empty((self.n_o, self.nw), np.uint64)
         evalid = np.empty((self.n_o, self.nw), np.uint64)
         for i in range(self.n_o):
             has = o_y == i
             omask[i] = pack(has[None])[0]
-            some = has.reshape(self.R, self.L).any(axis=1)  # some source of block position j has output i
+            h2 = has.reshape(self.R, self.L)
+            some = h2[:, 0].copy()  # some source of block position j has output i
+            for d in range(1, self.L):
+                some |= h2[:, d]
             evalid[i] = pack(np.tile(some, self.L)[None])[0]
         return omask, evalid
 
     # -- representation -------------------------------------------------------------
+    @property
+    def perm(self) -> np.ndarray:
+        """``perm[y] = x`` (int64 over all shift states: for small arenas; the arena itself uses :meth:`to_little`)."""
+        return digit_reversal(self.L, self.N)
+
+    def to_little(self, A: np.ndarray) -> np.ndarray:
+        """Arrays over big-endian ``x`` (last axis) reordered to little-endian ``y``: ``A[..., perm]``."""
+        return reverse_digits(A, self.L, self.N)
+
+    def to_big(self, A: np.ndarray) -> np.ndarray:
+        """Arrays over little-endian ``y`` (last axis) reordered to big-endian ``x``: the inverse of :meth:`to_little`."""
+        return reverse_digits(A, self.L, self.N)
+
     @property
     def shape(self) -> tuple[int, int]:
         return (self.n_q, self.nw)
@@ -231,15 +275,11 @@ class ShiftProductArena:
 
     def to_bool(self, Z: np.ndarray) -> np.ndarray:
         """Boolean array over ``(q, x)`` (big-endian shift index) of a packed set."""
-        B = unpack(Z, self.n_x)
-        if self._yofx is None:
-            self._yofx = np.empty(self.n_x, np.int64)
-            self._yofx[self.perm] = np.arange(self.n_x)
-        return B[:, self._yofx]
+        return self.to_big(unpack(Z, self.n_x))
 
     def from_bool(self, B: np.ndarray) -> np.ndarray:
         """Packed set of a boolean array over ``(q, x)``."""
-        return pack(np.asarray(B, bool)[:, self.perm])
+        return pack(self.to_little(np.asarray(B, bool)))
 
     def collapse(self, P: np.ndarray) -> np.ndarray:
         """State rows from per-edge-row candidates: ``OR_o (states with out = o) & P[(q, o)]``."""
@@ -291,7 +331,38 @@ class ShiftProductArena:
 
     # -- the two operations ---------------------------------------------------------------
     def lift(self, Z: np.ndarray) -> np.ndarray:
-        """Edges whose target is in ``Z``."""
+        """Edges whose target is in ``Z``: on the block of letter ``a``, row ``(q, o)`` is ``Z[delta[q, o | mode(a)]]``.
+
+        Copied block by block (only the words a block shares with its neighbours are masked), the
+        same as ``OR_m Z[delta[q, o | m]] & (blocks of mode m)`` (:meth:`_lift_by_masks`).
+        """
+        out = self.empty_edges().reshape(self.n_q, self.n_o, self.nw)
+        for i, o in enumerate(self.o_values):
+            for a, (w0, w1, first, last) in enumerate(self._block_words()):
+                rows = self.delta_kept[:, int(o) | int(self.mode_letter[a])]
+                out[:, i, w0 + 1 : w1 - 1] = Z[rows, w0 + 1 : w1 - 1]
+                out[:, i, w0] |= Z[rows, w0] & first
+                if w1 - 1 > w0:
+                    out[:, i, w1 - 1] |= Z[rows, w1 - 1] & last
+        return out.reshape(self.n_e, self.nw)
+
+    def _block_words(self) -> list[tuple[int, int, np.uint64, np.uint64]]:
+        """Per letter ``a``: the words ``[w0, w1)`` of its target block ``[a R, (a+1) R)`` and the masks of the end words."""
+        if self._bw is None:
+            bw = []
+            for a in range(self.L):
+                lo, hi = a * self.R, (a + 1) * self.R  # bits [lo, hi)
+                w0, w1 = lo // 64, (hi + 63) // 64
+                first = np.uint64((0xFFFFFFFFFFFFFFFF << (lo % 64)) & 0xFFFFFFFFFFFFFFFF)
+                last = np.uint64((1 << (hi % 64)) - 1 if hi % 64 else 0xFFFFFFFFFFFFFFFF)
+                if w1 - 1 == w0:
+                    first &= last
+                bw.append((w0, w1, first, last))
+            self._bw = bw
+        return self._bw
+
+    def _lift_by_masks(self, Z: np.ndarray) -> np.ndarray:
+        """The first implementation of :meth:`lift` (whole rows AND block masks), for tests."""
         out = self.empty_edges().reshape(self.n_q, self.n_o, self.nw)
         for i, o, m in self._pairs:
             out[:, i] |= Z[self.delta_kept[:, o | m]] & self._mmask[m]
