@@ -152,5 +152,5 @@ def test_synthesis_is_refused_before_abstracting_with_the_whole_estimate(example
     assert code == 2 and doc["error"]["type"] == "CapacityError"
     msg = doc["error"]["message"]
     assert "--N" in msg and "synthesis on 3^12 = 531,441 abstract states with a 17-state automaton" in msg
-    assert "game on the product" in msg and "strategy and schedule" in msg and "raise --memory-limit GB" in msg
+    assert "labels" in msg and "strategy and schedule" in msg and "raise --memory-limit GB" in msg  # the larger of game and strategy
     assert main(["synthesize", spec, "--N", "12", "--memory-limit", f"{limit_gb + 0.01:.6f}"]) == 0
