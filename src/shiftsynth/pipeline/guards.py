@@ -52,7 +52,7 @@ OURS_BYTES, STORM_BYTES = 15, 40
 #: peak bytes, above the interpreter and the labels, of the game solver per product state (automaton states x
 #: abstract states) and of strategy and schedule extraction per abstract state (the solver's results included):
 #: measured by bench/scale.py on traffic_noisefree (17 automaton states, N = 16: 1.28 and 26.5), times 1.5
-SOLVE_BYTES, STRATEGY_BYTES = 1.9, 40.0
+SOLVE_DECIBYTES, STRATEGY_BYTES = 19, 40  # 1.9 bytes per product state (integers: no float overflow for any N)
 
 
 def locate(err: CapacityError, spec: Spec, overrides: Mapping[str, Any]) -> CapacityError:
@@ -170,8 +170,8 @@ def estimate_synthesis(n_states: int, n_automaton_states: int, n_props: int) -> 
     '1.84 GB (interpreter 200 MB, labels 41.1 MB, strategy and schedule 1.6 GB)'
     """
     label_bytes = 1 if n_props <= 8 else 2 if n_props <= 16 else 4 if n_props <= 32 else 8
-    game = int(n_states * n_automaton_states * SOLVE_BYTES)
-    strategy = int(n_states * STRATEGY_BYTES)
+    game = n_states * n_automaton_states * SOLVE_DECIBYTES // 10
+    strategy = n_states * STRATEGY_BYTES
     # the stages run one after the other: the peak is the larger of the two (the strategy's figure includes the game's results)
     stage = {"game on the product": game} if game >= strategy else {"strategy and schedule": strategy}
     return MemoryEstimate({"interpreter": BASE_BYTES, "labels": n_states * label_bytes, **stage})
