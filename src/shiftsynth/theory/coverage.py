@@ -117,12 +117,6 @@ class Relatedness:
     threshold: float | None
     metric: str
 
-    @classmethod
-    def from_array(cls, distance: np.ndarray, threshold: float | None, metric: str) -> Relatedness:
-        """One chunk holding every distance."""
-        d = np.asarray(distance, float)
-        return cls(lambda: iter([(0, d)]), d.size, threshold, metric)
-
     def is_related(self, d: np.ndarray) -> np.ndarray:
         if self.threshold is None:
             return np.zeros(d.shape, bool)
