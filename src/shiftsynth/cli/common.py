@@ -6,7 +6,7 @@ import argparse
 import logging
 from contextlib import AbstractContextManager, nullcontext
 
-__all__ = ["add_spec_argument", "configure_logging", "limits_of", "log_solver_details", "overrides"]
+__all__ = ["add_backend_arguments", "add_spec_argument", "configure_logging", "limits_of", "log_solver_details", "overrides"]
 
 logger = logging.getLogger("shiftsynth.cli")
 
@@ -52,9 +52,33 @@ def add_spec_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_backend_arguments(p: argparse.ArgumentParser) -> None:
+    """``--backend``, ``--scheduler`` and ``--chunk-states``: where the game is solved (overriding ``[run]``)."""
+    p.add_argument(
+        "--backend",
+        choices=("local", "dask"),
+        default=None,
+        help="solve in this process (local, the default) or on a dask.distributed cluster (dask; pip install 'shiftsynth[dask]'); "
+        "overrides SHIFTSYNTH_BACKEND and [run].backend",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="address of an existing Dask scheduler (tcp://host:8786); default: a LocalCluster of this machine's cores",
+    )
+    p.add_argument(
+        "--chunk-states", dest="chunk_states", type=_positive_int, default=None, metavar="S",
+        help="shift states per chunk on the Dask workers (rounded down to a power of the number of letters; default about 2^21)",
+    )  # fmt: skip
+
+
+_OVERRIDE_NAMES = ("N", "epsilon", "outputs", "delta", "backend", "scheduler", "chunk_states")
+
+
 def overrides(args: argparse.Namespace) -> dict:
-    """The ``[abstraction]`` overrides given on the command line (``--N``, ``--epsilon``, ``--outputs``, ``--delta``)."""
-    return {name: getattr(args, name) for name in ("N", "epsilon", "outputs", "delta") if getattr(args, name, None) is not None}
+    """The spec overrides given on the command line (``--N``, ``--epsilon``, ``--outputs``, ``--delta``, the backend)."""
+    return {name: getattr(args, name) for name in _OVERRIDE_NAMES if getattr(args, name, None) is not None}
 
 
 def limits_of(args: argparse.Namespace) -> AbstractContextManager:

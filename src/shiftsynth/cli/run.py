@@ -27,7 +27,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from shiftsynth.cli.common import add_spec_argument, log_solver_details, overrides
+from shiftsynth.cli.common import add_backend_arguments, add_spec_argument, log_solver_details, overrides
 from shiftsynth.cli.progress import terminal_progress
 from shiftsynth.core.memory import StageMeter
 from shiftsynth.errors import SpecError
@@ -55,6 +55,7 @@ __all__ = ["add_simulation_arguments", "closed_loop_of", "parse_schedule_option"
 def add_simulation_arguments(p) -> None:
     """Options shared by ``run`` and ``simulate``."""
     add_spec_argument(p)
+    add_backend_arguments(p)
     p.add_argument("-f", "--formula", default=None, help="use this formula instead of the spec's")
     p.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (default: [simulation].runs or 10,000)")
     p.add_argument("--seed", type=int, default=None, help="seed of the simulation (default: [simulation].seed or 0)")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from rich.console import Console
 from rich.markup import escape
 
-from shiftsynth.cli.common import add_spec_argument, log_solver_details, overrides
+from shiftsynth.cli.common import add_backend_arguments, add_spec_argument, log_solver_details, overrides
 from shiftsynth.cli.progress import terminal_progress
 from shiftsynth.pipeline.synthesize import synthesize
 from shiftsynth.report.check import analysis_json
@@ -27,6 +27,7 @@ def register(sub, parent) -> None:
         "initial abstract state for [initial], extract the strategy and schedule, optimise the preferred input.",
     )
     add_spec_argument(p)
+    add_backend_arguments(p)
     p.add_argument("-f", "--formula", default=None, help="use this formula instead of the spec's")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.add_argument("--out", metavar="DIR", default=None, help="write strategy.npz, solution.json, schedule.csv to DIR")

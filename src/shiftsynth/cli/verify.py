@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from rich.console import Console
 
-from shiftsynth.cli.common import add_spec_argument, overrides
+from shiftsynth.cli.common import add_backend_arguments, add_spec_argument, overrides
 from shiftsynth.cli.progress import terminal_progress
 from shiftsynth.pipeline.storm import stormpy_module
 from shiftsynth.pipeline.verify import parse_formats, verify
@@ -26,6 +26,7 @@ def register(sub, parent) -> None:
         "condition and the spec formula, and compare with shiftsynth's winning region state by state.",
     )
     add_spec_argument(p)
+    add_backend_arguments(p)
     p.add_argument("--with", dest="checker", choices=("storm",), default="storm", help="the third-party checker")
     p.add_argument("--format", default="umb", help="model format(s) to go through: umb, drn, prism, explicit, or all")
     p.add_argument("-f", "--formula", default=None, help="use this formula instead of the spec's")

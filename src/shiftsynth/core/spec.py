@@ -384,6 +384,28 @@ class SimulationParams:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class RunParams:
+    """``[run]``: where the game is solved.
+
+    Parameters
+    ----------
+    backend : {"local", "dask"}
+        ``local`` solves in this process; ``dask`` on a ``dask.distributed`` cluster
+        (the optional extra ``shiftsynth[dask]``).
+    scheduler : str, optional
+        Address of an existing scheduler (``tcp://host:8786``); a ``LocalCluster``
+        of this machine's cores when omitted.
+    chunk_states : int, optional
+        Shift states per chunk on the workers (rounded down to a power of the
+        number of letters; default about 2^21).
+    """
+
+    backend: str = "local"
+    scheduler: str | None = None
+    chunk_states: int | None = None
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class Spec:
     """A whole, validated spec file.
 
@@ -402,6 +424,7 @@ class Spec:
     text : str
         The file's text.
     simulation : SimulationParams
+    run : RunParams
     """
 
     path: str
@@ -415,6 +438,7 @@ class Spec:
     lines: dict = field(default_factory=dict)
     text: str = ""
     simulation: SimulationParams = field(default_factory=SimulationParams)
+    run: RunParams = field(default_factory=RunParams)
 
     def __post_init__(self) -> None:
         freeze_fields(self, ("initial",), float)

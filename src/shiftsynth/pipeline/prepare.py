@@ -17,6 +17,7 @@ from shiftsynth.core.relation import Relation
 from shiftsynth.core.spec import AbstractionParams, Spec, System
 from shiftsynth.dynamics.jacobians import drift_matrices
 from shiftsynth.errors import CapacityError, CertificateError, SpecError, UnsupportedError
+from shiftsynth.pipeline.backend import with_environment
 from shiftsynth.pipeline.cache import CertificateCache, cache_enabled, cached_certificate
 from shiftsynth.pipeline.guards import check_outputs, locate
 from shiftsynth.specs.loader import load_spec as _read_spec
@@ -28,7 +29,8 @@ __all__ = ["Certified", "SpecSource", "certify", "find_certificate", "load_spec"
 #: what the pipeline's entry points accept as a spec: a path, or a loaded :class:`Spec`
 SpecSource = str | Path | Spec
 
-_OVERRIDES = ("N", "epsilon", "outputs", "delta")
+_OVERRIDES = ("N", "epsilon", "outputs", "delta", "backend", "scheduler", "chunk_states")
+_RUN_OVERRIDES = ("backend", "scheduler", "chunk_states")
 
 
 def load_spec(source: SpecSource, **overrides: Any) -> Spec:
@@ -40,7 +42,8 @@ def load_spec(source: SpecSource, **overrides: Any) -> Spec:
         A TOML spec file, or an already loaded spec.
     **overrides
         ``N``, ``epsilon``, ``outputs`` and ``delta`` replace the ``[abstraction]``
-        entries of the same name (None leaves an entry as it is).
+        entries of the same name, ``backend``, ``scheduler`` and ``chunk_states``
+        those of ``[run]`` (None leaves an entry as it is).
 
     Returns
     -------
@@ -53,7 +56,7 @@ def load_spec(source: SpecSource, **overrides: Any) -> Spec:
         override for a bad override.
     """
     spec = source if isinstance(source, Spec) else _read_spec(source)
-    return with_overrides(spec, **overrides)
+    return with_overrides(with_environment(spec), **overrides)
 
 
 def with_overrides(spec: Spec, **overrides: Any) -> Spec:
@@ -61,7 +64,8 @@ def with_overrides(spec: Spec, **overrides: Any) -> Spec:
     unknown = sorted(set(overrides) - set(_OVERRIDES))
     if unknown:
         raise TypeError(f"unknown override {unknown[0]!r}; overrides are: {', '.join(_OVERRIDES)}")
-    changes = {k: v for k, v in overrides.items() if v is not None}
+    changes = {k: v for k, v in overrides.items() if v is not None and k not in _RUN_OVERRIDES}
+    spec = _with_run(spec, {k: v for k, v in overrides.items() if v is not None and k in _RUN_OVERRIDES})
     if not changes:
         return spec
     if changes.get("N", 1) < 1:
@@ -75,6 +79,17 @@ def with_overrides(spec: Spec, **overrides: Any) -> Spec:
     if fields["outputs"] == "probabilistic" and fields["delta"] is None:
         raise SpecError("probabilistic outputs need a delta ([abstraction].delta or --delta)")
     return dataclasses.replace(spec, abstraction=AbstractionParams(**fields))
+
+
+def _with_run(spec: Spec, changes: dict) -> Spec:
+    """``spec`` with ``[run]`` entries replaced (``backend``, ``scheduler``, ``chunk_states``)."""
+    if not changes:
+        return spec
+    if changes.get("backend", "local") not in ("local", "dask"):
+        raise SpecError(f"--backend must be 'local' or 'dask'; got {changes['backend']!r}")
+    if changes.get("chunk_states", 1) < 1:
+        raise SpecError(f"--chunk-states must be >= 1; got {changes['chunk_states']}")
+    return dataclasses.replace(spec, run=dataclasses.replace(spec.run, **changes))
 
 
 def find_certificate(spec: Spec, system: System | None = None, *, cache: bool = True) -> Certificate:

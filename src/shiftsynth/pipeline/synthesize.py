@@ -19,6 +19,7 @@ from shiftsynth.core.strategy import Schedule
 from shiftsynth.errors import SpecError, UnsupportedError
 from shiftsynth.ltl import translate as _translate
 from shiftsynth.pipeline.abstract import Abstracted, abstract
+from shiftsynth.pipeline.backend import solver_arena
 from shiftsynth.pipeline.guards import check_synthesis
 from shiftsynth.pipeline.initial import InitialChoice, choose_initial
 from shiftsynth.pipeline.prepare import Certified, SpecSource, certify
@@ -212,8 +213,8 @@ def synthesize(
         return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
     progress.stage("solve: the game on the product with the automaton")
     logger.info("plan: product of %d automaton states x %s abstract states (implicit arena)", aut.n_states, f"{ab.abstraction.n_states:,}")
-    with meter.stage("solve"):
-        first = solve_only(ab.abstraction, aut)
+    with meter.stage("solve"), solver_arena(spec.run) as arena_factory:
+        first = solve_only(ab.abstraction, aut, arena_factory=arena_factory)
     progress.stage("relate x0 to an abstract state")
     with meter.stage("refine initial state"):
         initial = choose_initial(cert, first.initial_win, ab.abstraction)

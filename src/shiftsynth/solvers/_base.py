@@ -5,7 +5,11 @@ Two implementations: :class:`~shiftsynth.solvers.product.ShiftProductArena`
 :class:`~shiftsynth.solvers.csr_arena.ExplicitArena` (CSR arrays). Sets are
 opaque arena arrays supporting ``&`` and ``|``; everything else goes through
 the methods below, so :mod:`~shiftsynth.solvers.fixpoints` and
-:mod:`~shiftsynth.solvers.zielonka` run unchanged on both.
+:mod:`~shiftsynth.solvers.zielonka` run unchanged on both. A third,
+:class:`~shiftsynth.solvers.dask_arena.DaskShiftProductArena`, holds its sets as
+lazy chunked collections on a cluster; for it the solvers call :func:`keep` on
+every iterate and test sets with :func:`equal` and :func:`any_of`, which the
+in-memory arenas answer with numpy (they need not define them).
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["Arena", "ArenaSet"]
+__all__ = ["Arena", "ArenaSet", "any_of", "equal", "equal_all", "keep"]
 
 #: a set of states, choices or edges of an arena (bit-packed rows for the implicit arena, booleans for the CSR one)
 ArenaSet = np.ndarray
@@ -66,3 +70,27 @@ class Arena(Protocol):
     def initial_states(self) -> np.ndarray: ...
 
     def first_choice(self, good: np.ndarray) -> np.ndarray: ...
+
+
+def keep(arena, Z):
+    """``Z`` as the arena holds an iterate: computed and kept (lazy arenas), ``Z`` itself otherwise."""
+    f = getattr(arena, "keep", None)
+    return Z if f is None else f(Z)
+
+
+def equal(arena, A, B) -> bool:
+    """Whether two sets of the arena are equal."""
+    f = getattr(arena, "equal", None)
+    return bool(np.array_equal(A, B)) if f is None else f(A, B)
+
+
+def equal_all(arena, pairs) -> bool:
+    """Whether every pair ``(A, B)`` of sets of the arena is equal (one test for a lazy arena)."""
+    f = getattr(arena, "equal_all", None)
+    return all(np.array_equal(A, B) for A, B in pairs) if f is None else f(pairs)
+
+
+def any_of(arena, Z) -> bool:
+    """Whether a set of the arena is non-empty."""
+    f = getattr(arena, "any", None)
+    return bool(Z.any()) if f is None else f(Z)

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shiftsynth.solvers._base import Arena, ArenaSet
+from shiftsynth.solvers._base import Arena, ArenaSet, equal, keep
 
 __all__ = ["FixpointResult", "buchi", "co_buchi", "generalized_buchi", "reach_avoid", "reachability", "safety"]
 
@@ -54,10 +54,6 @@ class FixpointResult:
     iterations: dict = field(default_factory=dict)
 
 
-def _equal(a, b) -> bool:
-    return np.array_equal(a, b)
-
-
 def safety(arena: Arena, ok: ArenaSet | None = None, *, player: str = "controller") -> FixpointResult:
     """Greatest fixpoint ``nu Z. ok & pre(lift(Z))`` (``ok`` defaults to the non-rejecting states)."""
     ok = arena.complement(arena.rejecting_states()) if ok is None else ok
@@ -65,8 +61,8 @@ def safety(arena: Arena, ok: ArenaSet | None = None, *, player: str = "controlle
     it = 0
     while True:
         it += 1
-        Zn = arena.pre(arena.lift(Z), player=player) & ok
-        if _equal(Zn, Z):
+        Zn = keep(arena, arena.pre(arena.lift(Z), player=player) & ok)
+        if equal(arena, Zn, Z):
             return FixpointResult(Z, [], {"outer": it})
         Z = Zn
 
@@ -76,6 +72,7 @@ def _attractor(arena, base_edges, within, *, player: str = "controller"):
     Y = arena.pre(base_edges, player=player)
     if within is not None:
         Y = Y & within
+    Y = keep(arena, Y)
     layers = [Y]
     it = 0
     while True:
@@ -83,8 +80,8 @@ def _attractor(arena, base_edges, within, *, player: str = "controller"):
         Yn = arena.pre(base_edges | arena.lift(Y), player=player)
         if within is not None:
             Yn = Yn & within
-        Yn = Yn | Y
-        if _equal(Yn, Y):
+        Yn = keep(arena, Yn | Y)
+        if equal(arena, Yn, Y):
             return Y, layers, it
         layers.append(Yn)
         Y = Yn
@@ -97,8 +94,8 @@ def reachability(arena: Arena, target: ArenaSet, *, player: str = "controller") 
     it = 0
     while True:
         it += 1
-        Yn = Y | arena.pre(arena.lift(Y), player=player)
-        if _equal(Yn, Y):
+        Yn = keep(arena, Y | arena.pre(arena.lift(Y), player=player))
+        if equal(arena, Yn, Y):
             return FixpointResult(Y, [layers], {"inner": it})
         layers.append(Yn)
         Y = Yn
@@ -106,14 +103,14 @@ def reachability(arena: Arena, target: ArenaSet, *, player: str = "controller") 
 
 def reach_avoid(arena: Arena, target: ArenaSet, avoid: ArenaSet, *, player: str = "controller") -> FixpointResult:
     """Reach ``target`` while never visiting ``avoid``: ``mu Y. T | (~avoid & pre(lift(Y)))``."""
-    keep = arena.complement(avoid)
-    Y = target & keep
+    allowed = arena.complement(avoid)
+    Y = target & allowed
     layers = [Y]
     it = 0
     while True:
         it += 1
-        Yn = Y | (keep & arena.pre(arena.lift(Y), player=player))
-        if _equal(Yn, Y):
+        Yn = keep(arena, Y | (allowed & arena.pre(arena.lift(Y), player=player)))
+        if equal(arena, Yn, Y):
             return FixpointResult(Y, [layers], {"inner": it})
         layers.append(Yn)
         Y = Yn
@@ -140,15 +137,15 @@ def generalized_buchi(arena: Arena, accepting: list[ArenaSet], *, ok: ArenaSet |
     outer = inner = 0
     while True:
         outer += 1
-        LZ = arena.lift(Z)
+        LZ = keep(arena, arena.lift(Z))
         Zn = Z.copy()
         layers = []
         for A in accepting:
             Y, lay, it = _attractor(arena, A & LZ, Z)
             inner += it
-            Zn = Zn & Y
+            Zn = keep(arena, Zn & Y)
             layers.append(lay)
-        if _equal(Zn, Z):
+        if equal(arena, Zn, Z):
             return FixpointResult(Z, layers, {"outer": outer, "inner": inner})
         Z = Zn
 
@@ -171,16 +168,16 @@ def co_buchi(arena: Arena, accepting: ArenaSet, *, ok: ArenaSet | None = None) -
     notA = arena.complement(accepting)
     while True:
         outer += 1
-        LX = arena.lift(X)
+        LX = keep(arena, arena.lift(X))
         Y = ok.copy()
         while True:
             inner += 1
-            Yn = arena.pre((notA & arena.lift(Y)) | LX) & ok
-            if _equal(Yn, Y):
+            Yn = keep(arena, arena.pre((notA & arena.lift(Y)) | LX) & ok)
+            if equal(arena, Yn, Y):
                 break
             Y = Yn
-        Xn = X | Y
-        if _equal(Xn, X):
+        Xn = keep(arena, X | Y)
+        if equal(arena, Xn, X):
             return FixpointResult(X, [layers], {"outer": outer, "inner": inner})
         layers.append(Xn)
         X = Xn

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,12 +122,29 @@ class Solved:
         return self.result.win
 
 
-def solve_only(ab: Abstraction, aut: DeterministicAutomaton) -> Solved:
-    """Build the implicit product arena and solve its game (no strategy yet)."""
+def _gathered(remote, res: ProductSolution) -> ProductSolution:
+    """A solution on a distributed arena in the in-process packed layout (bit-identical sets)."""
+    layers = [[remote.to_local(Y) for Y in lay] for lay in res.layers]
+    return ProductSolution(win=remote.to_local(res.win), layers=layers, moves=res.moves, iterations=res.iterations)
+
+
+def solve_only(ab: Abstraction, aut: DeterministicAutomaton, *, arena_factory: Callable | None = None) -> Solved:
+    """Build the implicit product arena and solve its game (no strategy yet).
+
+    Parameters
+    ----------
+    ab : Abstraction
+    aut : DeterministicAutomaton
+    arena_factory : callable, optional
+        Turns the in-process arena into the arena to solve on (the Dask backend's
+        :class:`~shiftsynth.solvers.dask_arena.DaskShiftProductArena`); the solution
+        is gathered back into the in-process layout.
+    """
     t0 = time.perf_counter()
     arena = ShiftProductArena(ab, aut)
+    remote = None if arena_factory is None else arena_factory(arena)
     t_arena = time.perf_counter() - t0
-    res = solve_product(arena, aut)
+    res = solve_product(arena, aut) if remote is None else _gathered(remote, solve_product(remote, aut))
     t_solve = time.perf_counter() - t0 - t_arena
     initial_win = arena.to_bool(res.win[arena.initial_q : arena.initial_q + 1])[0]
     info = {
@@ -138,6 +156,8 @@ def solve_only(ab: Abstraction, aut: DeterministicAutomaton) -> Solved:
         "iterations": res.iterations,
         "seconds": {"arena": t_arena, "solve": t_solve},
     }
+    if remote is not None:
+        info["backend"] = {"name": "dask", "chunks": remote.n_c, "chunk_states": remote.S}
     return Solved(arena=arena, aut=aut, result=res, initial_win=initial_win, info=info)
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shiftsynth.solvers._base import Arena
+from shiftsynth.solvers._base import Arena, any_of, equal_all, keep
 
 __all__ = ["ParityResult", "zielonka"]
 
@@ -66,14 +66,14 @@ class _Game:
         AS, AC, AE = T[0] & GS, T[1] & GC, T[2] & GE
         choice_q, state_q = ("all", "any") if player == 0 else ("any", "all")
         while True:
-            AE_n = AE | (a.lift(AS) & GE)
-            AC_n = AC | (a.choice_pre(AE_n, quant=choice_q, domain=GE) & GC)
-            AS_n = AS | (a.state_pre(AC_n, quant=state_q, domain=GC) & GS)
+            AE_n = keep(a, AE | (a.lift(AS) & GE))
+            AC_n = keep(a, AC | (a.choice_pre(AE_n, quant=choice_q, domain=GE) & GC))
+            AS_n = keep(a, AS | (a.state_pre(AC_n, quant=state_q, domain=GC) & GS))
             if player == 0 and strat is not None:
                 new = AS_n & a.complement(AS)
-                if new.any():
+                if any_of(a, new):
                     _record(a, strat, new, AC_n & GC)
-            if np.array_equal(AS_n, AS) and np.array_equal(AC_n, AC) and np.array_equal(AE_n, AE):
+            if equal_all(a, ((AS_n, AS), (AC_n, AC), (AE_n, AE))):
                 return AS, AC, AE
             AS, AC, AE = AS_n, AC_n, AE_n
 
@@ -81,7 +81,7 @@ class _Game:
         """``(W0, W1)`` of subgame ``G``; writes player 0's strategy on W0 into ``strat``."""
         self.calls += 1
         GS, GC, GE = G
-        present = [d for d in self.levels if (self.masks[d] & GE).any()]
+        present = [d for d in self.levels if any_of(self.a, self.masks[d] & GE)]
         if not present:
             return self._empty_like(G), self._empty_like(G)
         d = present[-1]
@@ -91,7 +91,7 @@ class _Game:
         sub = _minus(self.a, G, A)
         W0p, W1p = self.solve(sub, strat)
         opp = W1p if i == 0 else W0p
-        if not any(m.any() for m in opp):
+        if not any(any_of(self.a, m) for m in opp):
             if i == 0:
                 # the whole subgame is won: on A's states the attractor moves are recorded,
                 # elsewhere the recursive ones; states of A without a record move anywhere inside G
@@ -107,7 +107,7 @@ class _Game:
 
 def _minus(a, G, A):
     # g has no padding bits set, so g & ~x needs no masking
-    return tuple(g & ~x for g, x in zip(G, A, strict=True))
+    return tuple(keep(a, g & ~x) for g, x in zip(G, A, strict=True))
 
 
 def _union(X, Y):

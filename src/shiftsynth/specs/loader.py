@@ -20,6 +20,7 @@ from shiftsynth.core.spec import (
     Inputs,
     LinearDrift,
     NonlinearDrift,
+    RunParams,
     SimulationParams,
     Spec,
     Specification,
@@ -34,7 +35,8 @@ from shiftsynth.specs.reader import Reader
 
 __all__ = ["load_spec", "loads_spec"]
 
-_TOP = ("system", "inputs", "certificate", "abstraction", "propositions", "specification", "initial", "simulation")
+_TOP = ("system", "inputs", "certificate", "abstraction", "propositions", "specification", "initial", "simulation", "run")
+_RUN = ("backend", "scheduler", "chunk_states")
 _SYSTEM = ("name", "time", "time_unit", "A", "B", "c", "D", "drift", "constants", "diffusion")
 _DIFFUSION = ("kind", "G", "Sigma", "scale")
 _INPUTS = ("modes", "boxes", "quantization", "adversarial")
@@ -115,6 +117,7 @@ def loads_spec(text: str, *, path: str = "<string>") -> Spec:
         r.check_keys("initial", _INITIAL)
         initial = r.array("initial.state", (system.n,))
     simulation = _read_simulation(r, inputs)
+    run = _read_run(r)
     lines = {k: v[0] for k, v in r.positions.items()}
     return Spec(
         path=path,
@@ -128,6 +131,18 @@ def loads_spec(text: str, *, path: str = "<string>") -> Spec:
         lines=lines,
         text=text,
         simulation=simulation,
+        run=run,
+    )
+
+
+def _read_run(r: Reader) -> RunParams:
+    if not r.has("run"):
+        return RunParams()
+    r.check_keys("run", _RUN)
+    return RunParams(
+        backend=r.string("run.backend", "local", choices=("local", "dask")),
+        scheduler=r.string("run.scheduler", None),
+        chunk_states=r.number("run.chunk_states", None, positive=True, integer=True),
     )
 
 
