@@ -103,8 +103,10 @@ class DaskShiftProductArena:
         """Newest input (target block) of chunk ``c``."""
         return c // self.per_block
 
-    def _collection(self, op: str, rows: tuple, tasks, deps, dtype=np.uint64, width: int | None = None):
+    def _collection(self, op: str, rows: tuple, tasks, deps, dtype=np.uint64, width: int | None = None, n: int | None = None):
         """A collection with chunk ``c`` computed by ``tasks(c)`` (a task tuple); ``rows`` the leading shape.
+
+        ``n`` chunks (default: one per shift-state chunk).
 
         Every call gets a new name: dask's graph optimisation may fuse a persisted
         collection's tasks under other keys, so keys are never reused.
@@ -113,10 +115,11 @@ class DaskShiftProductArena:
 
         width = self.w if width is None else width
         name = f"{op}-{uuid.uuid4().hex}"
+        n = self.n_c if n is None else n
         pad = (0,) * len(rows)
-        dsk: dict = {(name, *pad, c, 0): tasks(c) for c in range(self.n_c)}
+        dsk: dict = {(name, *pad, c, 0): tasks(c) for c in range(n)}
         graph = HighLevelGraph.from_collections(name, dsk, dependencies=list(deps))
-        chunks = (*((r,) for r in rows), (1,) * self.n_c, (width,))
+        chunks = (*((r,) for r in rows), (1,) * n, (width,))
         return self._da.Array(graph, name, chunks=chunks, dtype=dtype)
 
     def _output_masks(self):
@@ -220,16 +223,25 @@ class DaskShiftProductArena:
         fns = [partial(K.lift_chunk, idx=idx) for idx in self._letter_idx]
         return self._collection("lift", (self.n_e,), lambda c: (fns[self.letter_of(c)], _key(Z, c)), [Z])
 
+    def _pieces(self, U):
+        """``U`` cut where it lives: piece ``s L + r`` is sub-range ``r`` (``S / L`` bits) of chunk ``s``.
+
+        The ``pre`` of a chunk needs one piece of ``L`` chunks, so only a chunk's worth of
+        bits moves between workers, not ``L`` chunks.
+        """
+        fns = [partial(K.piece, r=r, S2=self.S2) for r in range(self.L)]
+        return self._collection("pieces", (U.shape[0],), lambda i: (fns[i % self.L], _key(U, i // self.L)), [U], width=self.w2, n=self.n_c * self.L)
+
     def _sources(self, c: int) -> list[int]:
-        """The chunk holding chunk ``c``'s block positions for each letter."""
-        return [a * self.per_block + c // self.L for a in range(self.L)]
+        """The pieces holding chunk ``c``'s block positions for each letter."""
+        return [(a * self.per_block + c // self.L) * self.L + c % self.L for a in range(self.L)]
 
     def choice_pre(self, U, *, quant: str, domain=None):
         """Per edge row and controlled mode: ``all``/``any`` of the present environment edges in ``U``."""
-        deps = [U] if domain is None else [U, domain]
+        deps = [self._pieces(U)] if domain is None else [self._pieces(U), self._pieces(domain)]
+        fn = partial(K.choice_chunk, C=self.C, E=self.E, quant=quant, has_domain=domain is not None)
 
         def task(c):
-            fn = partial(K.choice_chunk, r=c % self.L, S2=self.S2, C=self.C, E=self.E, quant=quant, has_domain=domain is not None)
             return (fn, *[_key(d, s) for d in deps for s in self._sources(c)])
 
         return self._collection(f"choice-{quant}", (self.n_e, self.C), task, deps, width=self.w2)
@@ -249,10 +261,10 @@ class DaskShiftProductArena:
         """States from which ``player`` forces the next edge into ``U`` (as :meth:`ShiftProductArena.pre`)."""
         if player not in ("controller", "environment"):
             raise ValueError(f"player must be 'controller' or 'environment'; got {player!r}")
-        deps = [U] if domain is None else [U, domain]
+        deps = [self._pieces(U)] if domain is None else [self._pieces(U), self._pieces(domain)]
+        fn = partial(K.pre_chunk, S2=self.S2, C=self.C, E=self.E, player=player, has_domain=domain is not None)
 
         def task(c):
-            fn = partial(K.pre_chunk, r=c % self.L, S2=self.S2, C=self.C, E=self.E, player=player, has_domain=domain is not None)
             return (fn, *[_key(d, s) for d in deps for s in self._sources(c)], _key(self._omask, c))
 
         return self._collection(f"pre-{player}", (self.n_q,), task, [*deps, self._omask])

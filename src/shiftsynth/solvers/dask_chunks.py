@@ -30,6 +30,7 @@ __all__ = [
     "lift_chunk",
     "marked_chunk",
     "output_mask_chunk",
+    "piece",
     "popcount",
     "pre_chunk",
     "state_chunk",
@@ -109,21 +110,22 @@ def full_edges_chunk(evalid_c: np.ndarray, *, n_q: int) -> np.ndarray:
     return np.broadcast_to(evalid_c[None], (n_q, n_o, 1, evalid_c.shape[-1])).reshape(n_q * n_o, 1, -1).copy()
 
 
-def _blocks(chunks, r: int, S2: int) -> list[np.ndarray]:
-    return [bit_range(u[:, 0, :], r * S2, S2) for u in chunks]
+def piece(U_s: np.ndarray, *, r: int, S2: int) -> np.ndarray:
+    """Sub-range ``r`` (bits ``r S2 .. (r+1) S2 - 1``) of a chunk, as its own words (shape (rows, 1, n_words(S2)))."""
+    return bit_range(U_s[:, 0, :], r * S2, S2)[:, None, :]
 
 
-def choice_chunk(*args: np.ndarray, r: int, S2: int, C: int, E: int, quant: str, has_domain: bool) -> np.ndarray:
+def choice_chunk(*args: np.ndarray, C: int, E: int, quant: str, has_domain: bool) -> np.ndarray:
     """Per edge row and controlled mode: ``all``/``any`` of the present environment edges in ``U``.
 
-    ``args`` are the ``L`` chunks of ``U`` holding the chunk's block positions for
-    letters ``0 .. L-1`` (sub-range ``r``), then, with ``has_domain``, the same ``L``
-    chunks of the domain. The per-letter combination is that of
+    ``args`` are the ``L`` pieces (:func:`piece`) of ``U`` holding the chunk's block
+    positions for letters ``0 .. L-1``, then, with ``has_domain``, the same ``L``
+    pieces of the domain. The per-letter combination is that of
     :meth:`ShiftProductArena.choice_pre`.
     """
     L = C * E
-    us = _blocks(args[:L], r, S2)
-    ds = _blocks(args[L:], r, S2) if has_domain else [None] * L
+    us = [u[:, 0, :] for u in args[:L]]
+    ds = [d[:, 0, :] for d in args[L:]] if has_domain else [None] * L
     out = np.empty((us[0].shape[0], C, 1, us[0].shape[1]), np.uint64)
     for c in range(C):
         acc: np.ndarray | None = None
@@ -183,17 +185,17 @@ def first_choice_chunk(good_c: np.ndarray, omask_c: np.ndarray, *, S2: int, L: i
     return out[:, None, :]
 
 
-def pre_chunk(*args: np.ndarray, r: int, S2: int, C: int, E: int, player: str, has_domain: bool) -> np.ndarray:
+def pre_chunk(*args: np.ndarray, S2: int, C: int, E: int, player: str, has_domain: bool) -> np.ndarray:
     """``pre`` for one chunk in one task: :func:`choice_chunk` then :func:`state_chunk` (as :meth:`ShiftProductArena.pre`).
 
-    ``args``: the ``L`` source chunks of ``U``, with ``has_domain`` the ``L`` of the
+    ``args``: the ``L`` pieces of ``U``, with ``has_domain`` the ``L`` of the
     domain, then the chunk's output masks.
     """
     L = C * E
     omask_c = args[-1]
     choice_q, state_q = ("all", "any") if player == "controller" else ("any", "all")
-    ch = choice_chunk(*args[: 2 * L if has_domain else L], r=r, S2=S2, C=C, E=E, quant=choice_q, has_domain=has_domain)
+    ch = choice_chunk(*args[: 2 * L if has_domain else L], C=C, E=E, quant=choice_q, has_domain=has_domain)
     if not has_domain:
         return state_chunk(ch, omask_c, quant=state_q, S2=S2, L=L, has_domain=False)
-    dom = choice_chunk(*args[L : 2 * L], r=r, S2=S2, C=C, E=E, quant="any", has_domain=False)
+    dom = choice_chunk(*args[L : 2 * L], C=C, E=E, quant="any", has_domain=False)
     return state_chunk(ch, dom, omask_c, quant=state_q, S2=S2, L=L, has_domain=True)
