@@ -74,6 +74,8 @@ def _require_dask() -> None:
 def _client(scheduler: str | None) -> Iterator[object]:
     from distributed import Client, LocalCluster
 
+    for name in ("distributed", "bokeh", "tornado"):  # their INFO lines would drown the stage lines of -v
+        logging.getLogger(name).setLevel(max(logging.WARNING, logging.getLogger(name).getEffectiveLevel()))
     if scheduler:
         try:
             client = Client(scheduler, timeout="20s")
@@ -85,7 +87,9 @@ def _client(scheduler: str | None) -> Iterator[object]:
         return
     workers = max(1, os.cpu_count() or 1)
     logger.info("dask: starting a LocalCluster of %d single-threaded worker processes", workers)
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        logger.info("dask: dashboard at %s", client.dashboard_link)
         yield client
 
 

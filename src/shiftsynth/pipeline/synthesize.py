@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterable
+from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +27,7 @@ from shiftsynth.pipeline.prepare import Certified, SpecSource, certify
 from shiftsynth.pipeline.progress import SILENT, Progress
 from shiftsynth.solvers.emptiness import nba_emptiness
 from shiftsynth.solvers.product import trace_letters
-from shiftsynth.solvers.synthesis import solve_only
+from shiftsynth.solvers.synthesis import Solved, solve_only
 from shiftsynth.solvers.synthesis import synthesize as _solve_and_extract
 from shiftsynth.specs import parse_formula
 
@@ -208,13 +209,12 @@ def synthesize(
     with meter.stage("abstract"):
         ab = abstract(cert, keep_outputs=keep_outputs, progress=progress)
     if isinstance(aut, NondeterministicBuchi):
+        if spec.run.backend != "local":
+            logger.warning("the %s backend solves games of deterministic automata; this emptiness check runs in this process", spec.run.backend)
         progress.stage("solve: emptiness of the product with a nondeterministic Büchi automaton")
         sol, initial = _solve_nba(ab, aut, meter)
         return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
-    progress.stage("solve: the game on the product with the automaton")
-    logger.info("plan: product of %d automaton states x %s abstract states (implicit arena)", aut.n_states, f"{ab.abstraction.n_states:,}")
-    with meter.stage("solve"), solver_arena(spec.run) as arena_factory:
-        first = solve_only(ab.abstraction, aut, arena_factory=arena_factory)
+    first = _solve_game(ab, aut, spec, meter, progress)
     progress.stage("relate x0 to an abstract state")
     with meter.stage("refine initial state"):
         initial = choose_initial(cert, first.initial_win, ab.abstraction)
@@ -223,6 +223,20 @@ def synthesize(
     with meter.stage("strategy and schedule"):
         sol = _solve_and_extract(ab.abstraction, aut, prefer=mask, prefer_name=name, initial_state=initial.start, solved=first)
     return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
+
+
+def _solve_game(ab: Abstracted, aut: DeterministicAutomaton, spec: Spec, meter: StageMeter, progress: Progress) -> Solved:
+    """The game on the backend of ``spec.run`` (a Dask cluster is started for it and closed after it)."""
+    with ExitStack() as cluster:
+        arena_factory = None
+        if spec.run.backend != "local":
+            progress.stage(f"start the {spec.run.backend} backend")
+            with meter.stage("start backend"):
+                arena_factory = cluster.enter_context(solver_arena(spec.run))
+        progress.stage("solve: the game on the product with the automaton")
+        logger.info("plan: product of %d automaton states x %s abstract states (implicit arena)", aut.n_states, f"{ab.abstraction.n_states:,}")
+        with meter.stage("solve"):
+            return solve_only(ab.abstraction, aut, arena_factory=arena_factory)
 
 
 def _solve_nba(ab: Abstracted, nba: NondeterministicBuchi, meter: StageMeter) -> tuple[Solution, InitialChoice]:

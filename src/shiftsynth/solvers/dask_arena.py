@@ -36,18 +36,24 @@ MIN_CHUNK_STATES = 1 << 16
 
 
 def chunk_exponent(L: int, N: int, chunk_states: int | None = None) -> int:
-    """The ``k`` of chunks of ``L^k`` states: the largest with ``L^k <= chunk_states``, at most ``N - 1``.
+    """The ``k`` of chunks of ``L^k`` states, ``1 <= k <= N - 1``: the largest with ``L^k <= chunk_states``.
+
+    By default (``chunk_states`` None) the target is :data:`DEFAULT_CHUNK_STATES`, and
+    ``k`` grows until a chunk has at least :data:`MIN_CHUNK_STATES` states where N allows
+    (many letters); an explicit ``chunk_states`` is taken as given.
 
     Examples
     --------
-    >>> chunk_exponent(3, 16), chunk_exponent(3, 10), chunk_exponent(3, 10, 3**6)
-    (13, 9, 6)
+    >>> chunk_exponent(3, 16), chunk_exponent(3, 10), chunk_exponent(3, 10, 3**6), chunk_exponent(3000, 4)
+    (13, 9, 6, 2)
     """
     if N < 2:
         raise UnsupportedError(f"the Dask backend needs N >= 2 (chunks of L^k states with 1 <= k <= N - 1); got N = {N}")
     target = DEFAULT_CHUNK_STATES if chunk_states is None else int(chunk_states)
     k = 1
     while k + 1 <= N - 1 and L ** (k + 1) <= target:
+        k += 1
+    while chunk_states is None and L**k < MIN_CHUNK_STATES and k + 1 <= N - 1:
         k += 1
     return k
 
