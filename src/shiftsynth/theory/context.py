@@ -14,7 +14,7 @@ from shiftsynth.dynamics.outputs import OneStep, one_step
 from shiftsynth.theory.boxmax import box_quadratic_max
 from shiftsynth.theory.certificate import Certificate
 from shiftsynth.theory.comparison import KFunctions, kfunctions
-from shiftsynth.theory.maxima import exact_moment, output_pass, output_pass_generic, prepare_moment
+from shiftsynth.theory.maxima import ChunkCache, exact_moment, output_pass, output_pass_generic, prepare_moment
 from shiftsynth.theory.source import optimal_source, source_jumps
 
 __all__ = ["DEFAULT_BUDGET", "Context", "resolve_source"]
@@ -74,6 +74,8 @@ class Context:
         self.passes: dict = {}
         self._exact: dict = {}
         self._cache: dict = {}
+        self.chunks = ChunkCache()  # outputs of the largest horizon swept: every pass at that N reuses them
+        self._moment_memo: dict = {}  # exact-moment results of the weight ranking, by (N, P bytes)
         self.P_moment, self.P_moment_name, self.P_moment_ranking = self.P, "certificate P", []
         if self.linear and (moment_candidates or refine):
             from shiftsynth.theory.moment_weight import select_moment_P
@@ -84,7 +86,7 @@ class Context:
             while probe > 1 and self.L**probe > 1 << 19:
                 probe -= 1
             self.P_moment_name, self.P_moment, self.P_moment_ranking = select_moment_P(
-                self.onestep, self.noise, self.x_s, cands, probe_N=probe, refine=refine
+                self.onestep, self.noise, self.x_s, cands, probe_N=probe, refine=refine, cache=self.chunks, memo=self._moment_memo
             )
 
     # -- eta ---------------------------------------------------------------------
@@ -139,7 +141,7 @@ class Context:
             return None
         if N not in self.passes:
             if self.linear:
-                self.passes[N] = output_pass(self.onestep, self.x_s, N, P=self.P, noise=self.noise, x0=self.initial)
+                self.passes[N] = output_pass(self.onestep, self.x_s, N, P=self.P, noise=self.noise, x0=self.initial, cache=self.chunks)
             else:
                 self.passes[N] = output_pass_generic(self.onestep, self.x_s, N, P=self.P, x0=self.initial)
         return self.passes[N]
@@ -148,8 +150,24 @@ class Context:
         if not self.linear or not self.affordable(N):
             return None
         if N not in self._exact:
-            self._exact[N] = exact_moment(self.onestep, self.x_s, N, P=self.P_moment, noise=self.noise, prep=self.moment_prep())
+            known = self._moment_memo.get((N, self.P_moment.tobytes()))  # the ranking evaluated this weight at N already
+            self._exact[N] = (
+                known
+                if known is not None
+                else exact_moment(self.onestep, self.x_s, N, P=self.P_moment, noise=self.noise, prep=self.moment_prep(), cache=self.chunks)
+            )
         return self._exact[N]
+
+    def output_pass_at(self, N: int, P: np.ndarray):
+        """x0's nearest outputs in the norm of another weight P (the certificate's pass when P is the same matrix)."""
+        if np.array_equal(P, self.P):
+            return self.output_pass(N)
+        return output_pass(self.onestep, self.x_s, N, P=P, noise=None, x0=self.initial, cache=self.chunks)
+
+    def release(self) -> None:
+        """Drop the kept outputs (the analysis is done)."""
+        self.chunks.clear()
+        self._moment_memo.clear()
 
     def moment_prep(self):
         """The horizon-independent part of the exact-moment condition for ``P_moment`` (computed once)."""

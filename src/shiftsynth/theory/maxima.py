@@ -37,7 +37,7 @@ from shiftsynth.dynamics.moments import NoiseModel, WeightedNoise, weighted_nois
 from shiftsynth.dynamics.outputs import OneStep, iter_outputs
 from shiftsynth.theory.spectrum import spectrum
 
-__all__ = ["ExactMoment", "MomentPrep", "OutputPass", "exact_moment", "output_pass", "prepare_moment"]
+__all__ = ["ChunkCache", "ExactMoment", "MomentPrep", "OutputPass", "exact_moment", "output_pass", "prepare_moment"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,6 +165,49 @@ def _aligned(onestep: OneStep, x_s, N: int, max_rows: int):
         yield s1, Y, D
 
 
+class ChunkCache:
+    """The aligned ``(start, Y, D)`` chunks of one horizon, kept so that later passes at that horizon reuse them.
+
+    ``check`` evaluates several weights P and several quantities (exact moments, eta, x0's
+    nearest outputs) at the same N; the outputs and deltas do not depend on P. The chunks of the
+    largest horizon asked so far are kept while they need at most ``limit_bytes``; a smaller
+    horizon never evicts a larger one (smaller passes are cheap). The chunks are the very arrays
+    a fresh pass would produce, so every result is unchanged.
+
+    Parameters
+    ----------
+    limit_bytes : int
+        Largest size of the kept outputs and deltas together.
+    """
+
+    def __init__(self, limit_bytes: int = 128 << 20):
+        self.limit_bytes = limit_bytes
+        self._key: tuple | None = None
+        self._chunks: list = []
+
+    def aligned(self, onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int):
+        """The chunks of :func:`_aligned`, from the cache when the same horizon was swept before."""
+        key = (id(onestep), N, max_rows, x_s.tobytes())
+        if key == self._key:
+            return self._chunks
+        affine = onestep.affine
+        size = onestep.n_letters**N * onestep.n * 8 * (1 if affine.shared else 2)
+        if size > self.limit_bytes or (self._key is not None and self._key[0] == key[0] and N < self._key[1]):
+            return _aligned(onestep, x_s, N, max_rows)
+        self._key, self._chunks = None, []  # drop the old chunks before building the new ones
+        self._chunks = list(_aligned(onestep, x_s, N, max_rows))
+        self._key = key
+        return self._chunks
+
+    def clear(self) -> None:
+        """Release the kept chunks."""
+        self._key, self._chunks = None, []
+
+
+def _chunks(onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int, cache: ChunkCache | None):
+    return _aligned(onestep, x_s, N, max_rows) if cache is None else cache.aligned(onestep, x_s, N, max_rows)
+
+
 def output_pass(
     onestep: OneStep,
     x_s: ArrayLike,
@@ -174,6 +217,7 @@ def output_pass(
     noise: NoiseModel | None = None,
     x0: ArrayLike | None = None,
     max_rows: int = 1 << 16,
+    cache: ChunkCache | None = None,
 ) -> OutputPass:
     """Compute exact eta, the one-step noise mismatch and x0's nearest outputs.
 
@@ -187,6 +231,8 @@ def output_pass(
     noise : NoiseModel, optional
     x0 : ndarray, shape (n,), optional
     max_rows : int
+    cache : ChunkCache, optional
+        Where the outputs of this horizon are kept for later passes.
 
     Returns
     -------
@@ -201,7 +247,7 @@ def output_pass(
     hi = np.full(n, -np.inf)
     best = (np.inf, -1)
     bestP = (np.inf, -1)
-    for start, Y, D in _aligned(onestep, np.asarray(x_s, float), N, max_rows):
+    for start, Y, D in _chunks(onestep, np.asarray(x_s, float), N, max_rows, cache):
         Yt = np.ascontiguousarray(Y.T)  # reductions along contiguous rows: far faster than over a short last axis
         lo = np.minimum(lo, Yt.min(axis=1))
         hi = np.maximum(hi, Yt.max(axis=1))
@@ -285,7 +331,15 @@ def prepare_moment(affine: AffineMaps, noise: NoiseModel, P: np.ndarray) -> Mome
 
 
 def exact_moment(
-    onestep: OneStep, x_s: ArrayLike, N: int, *, P: np.ndarray, noise: NoiseModel, max_rows: int = 1 << 16, prep: MomentPrep | None = None
+    onestep: OneStep,
+    x_s: ArrayLike,
+    N: int,
+    *,
+    P: np.ndarray,
+    noise: NoiseModel,
+    max_rows: int = 1 << 16,
+    prep: MomentPrep | None = None,
+    cache: ChunkCache | None = None,
 ) -> ExactMoment:
     """Evaluate the exact-moment invariance condition (docs/theory.md) at horizon N.
 
@@ -301,6 +355,8 @@ def exact_moment(
     max_rows : int
     prep : MomentPrep, optional
         :func:`prepare_moment` of the same P and noise (computed when omitted).
+    cache : ChunkCache, optional
+        Where the outputs and deltas of this horizon are kept for later passes.
 
     Returns
     -------
@@ -316,10 +372,18 @@ def exact_moment(
     wn, Rinv = prep.wn, prep.Rinv  # P^-1 = Rinv^T Rinv
     if affine.shared and not np.any(wn.Q) and not np.any(wn.q):
         return _exact_moment_state_free(affine, np.asarray(x_s, float), N, P, wn, a, lmin, Rinv)
+    best = _moment_sweep(_chunks(onestep, np.asarray(x_s, float), N, max_rows, cache), affine, P, wn, a, Rinv)
+    s, state, letter, bmax, kmax = best
+    c = s * s
+    return ExactMoment(a, bmax, kmax, c, float(np.sqrt(c / lmin)), state, letter)
+
+
+def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Rinv) -> list:
+    """``[max sqrt(c_i), its state, its letter, max b, max k]`` over the chunks of one horizon."""
     L = affine.n_letters
     q_shared = all(np.array_equal(wn.Q[l], wn.Q[0]) for l in range(L))
     best = [-1.0, -1, -1, 0.0, 0.0]
-    for start, Y, D in _aligned(onestep, np.asarray(x_s, float), N, max_rows):
+    for start, Y, D in chunks:
         # transposed layout: reductions over the n state components become n row additions
         Yt = np.ascontiguousarray(Y.T)
         if q_shared and len(D) == 1:
@@ -354,9 +418,7 @@ def exact_moment(
                 best[0], best[1], best[2] = float(sv[i]), start + i, l
             best[3] = max(best[3], float(b.max()))
             best[4] = max(best[4], float(np.max(k)))
-    s, state, letter, bmax, kmax = best
-    c = s * s
-    return ExactMoment(a, bmax, kmax, c, float(np.sqrt(c / lmin)), state, letter)
+    return best
 
 
 def _exact_moment_state_free(affine: AffineMaps, x_s, N: int, P, wn: WeightedNoise, a: float, lmin: float, Rinv) -> ExactMoment:

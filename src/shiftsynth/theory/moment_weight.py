@@ -26,7 +26,7 @@ import numpy as np
 from shiftsynth.dynamics.moments import NoiseModel, weighted_noise
 from shiftsynth.dynamics.outputs import OneStep
 from shiftsynth.theory.lyapunov import lyapunov_weight
-from shiftsynth.theory.maxima import exact_moment
+from shiftsynth.theory.maxima import ChunkCache, exact_moment
 from shiftsynth.theory.spectrum import spectrum
 
 __all__ = ["mean_square_lyapunov", "select_moment_P"]
@@ -55,11 +55,14 @@ def _additive(noise: NoiseModel) -> bool:
     return getattr(noise, "kind", None) == "additive"
 
 
-def _eps(onestep, noise, x_s, N, P) -> float:
+def _eps(onestep, noise, x_s, N, P, cache=None, memo=None) -> float:
     try:
-        return exact_moment(onestep, x_s, N, P=P, noise=noise).epsilon
+        res = exact_moment(onestep, x_s, N, P=P, noise=noise, cache=cache)
     except np.linalg.LinAlgError:
         return np.inf
+    if memo is not None:
+        memo[(N, np.asarray(P, float).tobytes())] = res
+    return res.epsilon
 
 
 def select_moment_P(
@@ -71,6 +74,8 @@ def select_moment_P(
     probe_N: int = 6,
     refine: bool = False,
     iterations: int = 400,
+    cache: ChunkCache | None = None,
+    memo: dict | None = None,
 ) -> tuple[str, np.ndarray, list[tuple[str, float]]]:
     """Pick the candidate P with the smallest exact-moment eps at ``probe_N``.
 
@@ -87,6 +92,10 @@ def select_moment_P(
         Run a local search from the best candidate.
     iterations : int
         Budget of the local search.
+    cache : ChunkCache, optional
+        Keeps the outputs of ``probe_N`` across the candidates (they do not depend on P).
+    memo : dict, optional
+        Receives every exact-moment result of the ranking, keyed by ``(N, P.tobytes())``.
 
     Returns
     -------
@@ -104,7 +113,7 @@ def select_moment_P(
     for name, P in cands:
         P = np.asarray(P, float)
         key = (P / spectrum(0.5 * (P + P.T))[0]).tobytes() if np.all(np.isfinite(P)) else name.encode()
-        e = seen[key] if key in seen else _eps(onestep, noise, x_s, probe_N, P)  # equal weights (up to scale) rank equally
+        e = seen[key] if key in seen else _eps(onestep, noise, x_s, probe_N, P, cache, memo)  # equal weights (up to scale) rank equally
         seen[key] = e
         ranking.append((name, float(e)))
         if e < best[0]:

@@ -105,6 +105,7 @@ def analyse(
     )
     data["lower_bound"] = lower
     relation = relation_in_use(ctx, theorems, in_use, lower)
+    ctx.release()
     return Analysis(N0, eps_req, theorems, in_use, data, relation, tuple(cert.notes))
 
 

@@ -13,7 +13,6 @@ import numpy as np
 
 from shiftsynth.core.relation import Relation, RelationKind, matrix_json
 from shiftsynth.theory import as_printed as printed
-from shiftsynth.theory.maxima import output_pass
 from shiftsynth.theory.spectrum import spectrum
 
 __all__ = ["relation_in_use", "summary_data"]
@@ -160,7 +159,7 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
         P, op_rel = ctx.P, op
         if in_use == "exact_moment" and ctx.P_moment is not ctx.P:
             P = ctx.P_moment
-            op_rel = output_pass(ctx.onestep, ctx.x_s, N, P=P, noise=None, x0=ctx.initial)
+            op_rel = ctx.output_pass_at(N, P)
         level = float(spectrum(P)[0]) * eps**2
         ok = op_rel.nearest_P <= level
         out.update(
