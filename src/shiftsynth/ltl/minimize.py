@@ -4,7 +4,7 @@
 array of the same shape (acceptance bits, or ``1 << priority`` for parity).
 Emptiness per state (which states have no accepting run) and Moore's
 partition refinement are computed on strongly connected components
-(``scipy.sparse.csgraph``).
+(``scipy.sparse.csgraph`` for large automata, dense boolean reachability for small ones).
 
 References
 ----------
@@ -19,10 +19,47 @@ import numpy as np
 __all__ = ["cyclic_edges", "live_states", "minimize", "reachable_order"]
 
 
+#: automata up to this many states use dense boolean reachability (no scipy.sparse import, 0.05 s at start-up)
+SMALL = 256
+
+
 def _graph(src: np.ndarray, dst: np.ndarray, n: int):
-    from scipy.sparse import coo_array  # scipy.sparse costs 0.5 s to import: only when an automaton is minimised
+    from scipy.sparse import coo_array  # scipy.sparse costs 0.5 s to import: only for large automata
 
     return coo_array((np.ones(src.size, dtype=np.int8), (src, dst)), shape=(n, n)).tocsr()
+
+
+def _closure(src: np.ndarray, dst: np.ndarray, n: int) -> np.ndarray:
+    """Dense ``R[i, j]``: a path of length >= 1 leads from i to j (repeated squaring, log2(n) products)."""
+    R = np.zeros((n, n), dtype=np.float32)
+    R[src, dst] = 1.0
+    while True:
+        nxt = np.minimum(R + R @ R, 1.0)  # counts stay below 2^24: exact in float32 for n <= SMALL
+        if np.array_equal(nxt, R):
+            return R > 0
+        R = nxt
+
+
+def _strong_components(src: np.ndarray, dst: np.ndarray, n: int) -> np.ndarray:
+    """A label per state, equal exactly for states of one strongly connected component."""
+    if n > SMALL:
+        from scipy.sparse.csgraph import connected_components
+
+        return connected_components(_graph(src, dst, n), directed=True, connection="strong")[1]
+    R = _closure(src, dst, n)
+    same = (R & R.T) | np.eye(n, dtype=bool)
+    return np.argmax(same, axis=1)  # the least state of the component
+
+
+def _reached_from(src: np.ndarray, dst: np.ndarray, n: int, root: int) -> np.ndarray:
+    """Indices of the states reachable from ``root`` (itself included)."""
+    if n > SMALL:
+        from scipy.sparse.csgraph import breadth_first_order
+
+        return breadth_first_order(_graph(src, dst, n), root, directed=True, return_predecessors=False)
+    hit = _closure(src, dst, n)[root]
+    hit[root] = True
+    return np.flatnonzero(hit)
 
 
 def cyclic_edges(delta: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -40,9 +77,7 @@ def cyclic_edges(delta: np.ndarray, keep: np.ndarray) -> np.ndarray:
     n = delta.shape[0]
     q, a = np.nonzero(keep)
     t = delta[q, a]
-    from scipy.sparse.csgraph import connected_components
-
-    _, comp = connected_components(_graph(q, t, n), directed=True, connection="strong")
+    comp = _strong_components(q, t, n)
     out = np.zeros(delta.shape, dtype=bool)
     out[q, a] = comp[q] == comp[t]
     return out
@@ -56,9 +91,7 @@ def _backward(delta: np.ndarray, targets: np.ndarray) -> np.ndarray:
     q = np.repeat(np.arange(n), delta.shape[1])
     src = np.concatenate([delta.reshape(-1), np.full(int(targets.sum()), n)])
     dst = np.concatenate([q, np.flatnonzero(targets)])
-    from scipy.sparse.csgraph import breadth_first_order
-
-    order = breadth_first_order(_graph(src, dst, n + 1), n, directed=True, return_predecessors=False)
+    order = _reached_from(src, dst, n + 1, n)
     out = np.zeros(n + 1, dtype=bool)
     out[order] = True
     return out[:n]
@@ -86,9 +119,7 @@ def live_states(delta: np.ndarray, marks: np.ndarray, kind: str, n_sets: int) ->
         full = (1 << n_sets) - 1
         cyc = cyclic_edges(delta, everything)
         q, a = np.nonzero(cyc)
-        from scipy.sparse.csgraph import connected_components
-
-        _, comp = connected_components(_graph(q, delta[q, a], n), directed=True, connection="strong")
+        comp = _strong_components(q, delta[q, a], n)
         seen = np.zeros(n, dtype=np.int64)
         np.bitwise_or.at(seen, comp[q], marks[q, a].astype(np.int64))
         ok = seen == full

@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import platform
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from shiftsynth import __version__
 from shiftsynth.core.spec import Spec
 from shiftsynth.pipeline.abstract import Abstracted
-from shiftsynth.pipeline.closedloop import ClosedLoop, Loop
 from shiftsynth.pipeline.synthesize import Synthesized, schedule_word
 from shiftsynth.report.check import analysis_json, eps_json
 from shiftsynth.report.eps import eps_rows
+
+if TYPE_CHECKING:  # the closed loop (refine, simulation) is imported only by the commands that run it
+    from shiftsynth.pipeline.closedloop import ClosedLoop, Loop
 
 __all__ = ["abstraction_summary", "closed_loop_json", "loop_json", "run_json", "solution_json"]
 

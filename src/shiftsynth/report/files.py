@@ -8,16 +8,18 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
 from shiftsynth.core.controller import FeedbackController
 from shiftsynth.errors import MissingDependencyError, PathError
 from shiftsynth.pipeline.abstract import Abstracted
-from shiftsynth.pipeline.closedloop import ClosedLoop
 from shiftsynth.pipeline.synthesize import Synthesized
 from shiftsynth.report.tojson import dumps
+
+if TYPE_CHECKING:  # the closed loop (refine, simulation) is imported only by the commands that run it
+    from shiftsynth.pipeline.closedloop import ClosedLoop
 
 __all__ = [
     "MANIFEST",

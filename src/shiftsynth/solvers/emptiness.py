@@ -21,8 +21,6 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.core.automaton import NondeterministicBuchi
@@ -99,6 +97,9 @@ def _path(indptr, indices, letters_by_edge, start_nodes, goal, allowed=None):
     if allowed is not None:
         keep = np.concatenate([allowed[indices], np.ones(len(start_nodes), bool)])
         ix = np.where(keep, ix, n)  # disallowed edges lead to the virtual source (never useful)
+    import scipy.sparse as sp  # imported when a lasso is searched (0.05 s at start-up otherwise)
+    from scipy.sparse.csgraph import breadth_first_order
+
     G = sp.csr_array((np.ones(len(ix)), ix, ip), shape=(n + 1, n + 1))
     _order, pred = breadth_first_order(G, n, directed=True, return_predecessors=True)
     if pred[goal] < 0 and goal != n:
@@ -137,6 +138,9 @@ def nba_emptiness(ab: Abstraction, nba: NondeterministicBuchi, *, x0: int | None
         )
     n_x = ab.n_states
     n, src, dst, acc, letter = _product_graph(ab, nba)
+    import scipy.sparse as sp  # imported when a lasso is searched (0.05 s at start-up otherwise)
+    from scipy.sparse.csgraph import connected_components
+
     G = sp.csr_array((np.ones(len(src)), (src, dst)), shape=(n, n))
     n_comp, comp = connected_components(G, directed=True, connection="strong")
     internal = comp[src] == comp[dst]
