@@ -178,6 +178,10 @@ def _suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
     return per_maps[key]
 
 
+#: the suffix products ``Phi_s`` of the largest size built, keyed by the drift matrices (they do not depend on bd)
+_PHI: dict = {}
+
+
 def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
     Z = np.zeros((1, n), dtype=dtype)
     if affine.shared:
@@ -185,12 +189,29 @@ def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
         for _ in range(levels):
             Z = ((Z @ Ad.T)[:, None, :] + affine.bd.astype(dtype)[None]).reshape(-1, n)
         return np.linalg.matrix_power(affine.Ad[0], levels).astype(dtype), Z
-    Phi = np.eye(n, dtype=dtype)[None]
-    Ads = affine.Ad.astype(dtype)
     for _ in range(levels):
         Z = (np.einsum("mj,lij->mli", Z, affine.Ad) + affine.bd[None]).reshape(-1, n).astype(dtype)
+    return _switched_products(affine.Ad, n, levels, dtype), Z
+
+
+def _switched_products(Ad: np.ndarray, n: int, levels: int, dtype) -> np.ndarray:
+    """``Phi_s`` for all suffixes of length ``levels`` (letter least significant).
+
+    The outputs, the deltas (the same matrices with bd = 0) and every later stage's maps share
+    them: the table of the largest size built is kept, keyed by the matrices' bytes, so it is
+    computed once per process (the same products in the same order, so the same bits).
+    """
+    key = (Ad.tobytes(), Ad.shape, n, levels, np.dtype(dtype).str)
+    if key in _PHI:
+        return _PHI[key]
+    Phi = np.eye(n, dtype=dtype)[None]
+    Ads = Ad.astype(dtype)
+    for _ in range(levels):
         Phi = np.matmul(Ads[None, :, :, :], Phi[:, None, :, :]).reshape(-1, n, n)  # batched BLAS, letter least significant
-    return Phi, Z
+    if not _PHI or levels >= max(k[3] for k in _PHI):
+        _PHI.clear()
+        _PHI[key] = Phi
+    return Phi
 
 
 def iter_outputs(
