@@ -14,13 +14,13 @@ from typing import Any
 from shiftsynth.core.analysis import Analysis, certified_verdict
 from shiftsynth.core.memory import max_states
 from shiftsynth.core.relation import Relation
-from shiftsynth.core.spec import AbstractionParams, Spec, System
+from shiftsynth.core.spec import AbstractionParams, LinearDrift, Spec, System
 from shiftsynth.dynamics.jacobians import drift_matrices
-from shiftsynth.errors import CapacityError, CertificateError, SpecError, UnsupportedError
+from shiftsynth.errors import CapacityError, CertificateError, NotCertifiableError, ShiftsynthError, SolverError, SpecError, UnsupportedError
 from shiftsynth.pipeline.cache import CertificateCache, cache_enabled, cached_certificate
 from shiftsynth.pipeline.guards import check_outputs, locate
 from shiftsynth.specs.loader import load_spec as _read_spec
-from shiftsynth.theory.certificate import Certificate, certificate_from_given, find_certificate_auto
+from shiftsynth.theory.certificate import Certificate, certificate_from_given, find_certificate_auto, no_certificate
 from shiftsynth.theory.parameters import analyse, noise_tolerance
 
 __all__ = ["Certified", "SpecSource", "certify", "find_certificate", "load_spec", "max_noise", "with_overrides"]
@@ -185,14 +185,37 @@ def certify(source: SpecSource, *, budget: int | None = None, cache: bool = True
     if spec.system.drift is None:
         raise UnsupportedError("the system has no dynamics")
     check_outputs(spec, overrides)
-    cert = find_certificate(spec, cache=cache)
+    cert, failure = _certificate_or_tube(spec, cache)
     budget = max_states() if budget is None else budget
     kwargs = {} if budget is None else {"budget": budget}
     try:
         analysis = analyse(spec.system, spec.inputs, a, cert, initial=spec.initial, **kwargs)
     except CapacityError as err:
         raise locate(err, spec, overrides) from None
+    if failure is not None and analysis.in_use != "tube":
+        raise failure  # the relation chosen needs the certificate that failed
     return Certified(spec=spec, certificate=cert, analysis=analysis)
+
+
+def _tube_may_serve(spec: Spec) -> bool:
+    """True when the exact tube (which needs no certificate) can be the relation in use."""
+    a = spec.abstraction
+    return a.outputs == "noise-free" and a.relation in ("tube", "auto") and isinstance(spec.system.drift, LinearDrift)
+
+
+def _certificate_or_tube(spec: Spec, cache: bool) -> tuple[Certificate, ShiftsynthError | None]:
+    """The verified certificate; or, when it fails but the tube may serve, a placeholder and the failure.
+
+    An unstable system (:class:`NotCertifiableError`) is never excused: the tube fails there too.
+    """
+    try:
+        return find_certificate(spec, cache=cache), None
+    except NotCertifiableError:
+        raise
+    except (SolverError, CertificateError) as err:
+        if not _tube_may_serve(spec):
+            raise
+        return no_certificate(spec.system.n, str(err)), err
 
 
 def max_noise(certified: Certified) -> dict:

@@ -108,10 +108,13 @@ def _print_header(a: Analysis, spec_path: str, c: Console) -> None:
     claim = ""
     if cert["kappa_claimed"] is not None:
         claim = f"; claimed kappa = {cert['kappa_claimed']:g} {'holds' if cert['claimed_holds'] else 'does NOT hold'}"
-    c.print(
-        f"certificate ({cert['origin']}): largest verified rate kappa = {_g(cert['kappa_verified'], 6)}{claim}; "
-        f"cond(P) = {_g(cert['condition'])}; scope: {cert['scope']}"
-    )
+    if cert["origin"] == "none":
+        c.print("certificate: none verified (the exact tube needs none; the conditions that need one are not evaluated)")
+    else:
+        c.print(
+            f"certificate ({cert['origin']}): largest verified rate kappa = {_g(cert['kappa_verified'], 6)}{claim}; "
+            f"cond(P) = {_g(cert['condition'])}; scope: {cert['scope']}"
+        )
     for note in cert["notes"]:
         c.print(f"  note: {escape(note)}")
 
@@ -127,7 +130,8 @@ def _parameters_table(a: Analysis) -> Table:
     t.add_column("as printed", justify="right")
     eta, kf, noise = d["eta"], d["kfunctions"], d["noise"]
     t.add_row("alpha_low(r)", kf["sound"]["alpha_low"], kf["as_printed"]["alpha_low"])
-    t.add_row("alpha_up(r)", kf["sound"]["alpha_up"], kf["as_printed"]["alpha_up"] + f"  (too small by {kf['alpha_up_ratio']:.3g}x)")
+    ratio = kf["alpha_up_ratio"]
+    t.add_row("alpha_up(r)", kf["sound"]["alpha_up"], kf["as_printed"]["alpha_up"] + ("" if ratio is None else f"  (too small by {ratio:.3g}x)"))
     t.add_row("beta(r, s)", kf["sound"]["beta"], kf["as_printed"]["beta"])
     hat = kf["sound"]["hat_gamma"]
     t.add_row("hat_gamma(r)", escape("- (needs [abstraction].domain)") if hat is None else str(hat), kf["as_printed"]["hat_gamma"])
@@ -142,7 +146,7 @@ def _parameters_table(a: Analysis) -> Table:
     t.add_row(
         "criterion |U| e^(-kappa tau n/q)",
         _g(crit["with_kappa_verified"]) + f" (kappa {cert['kappa_verified']:.4g})",
-        _g(crit["value"]) + f" (kappa {crit['kappa']:g})",
+        _g(crit["value"]) + ("" if crit["kappa"] is None else f" (kappa {crit['kappa']:g})"),
     )
     t.add_row("abstract states |U|^N", _g(d["n_states"]), "")
     g = d["grid"]

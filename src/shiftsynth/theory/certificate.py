@@ -48,6 +48,7 @@ __all__ = [
     "Certificate",
     "certificate_from_given",
     "find_certificate_auto",
+    "no_certificate",
     "search_certificate",
     "stability_issue",
     "verify_rate",
@@ -93,6 +94,11 @@ class Certificate:
 
     def __post_init__(self) -> None:
         freeze_fields(self, ("P",), float)
+
+    @property
+    def verified(self) -> bool:
+        """False for the placeholder of :func:`no_certificate` (no condition that needs V may use it)."""
+        return self.origin != "none"
 
     @property
     def claimed_holds(self) -> bool | None:
@@ -439,3 +445,24 @@ def _lmi_fallback(system: System, inputs: Inputs, tau: float, domain, mats: list
     tried = "; ".join(f"{name}: rate {k:.3g}" for name, k, _ in cand.tried)
     note = f"no cheap candidate verified ({tried}); the LMI found this P"
     return Certificate(cert.P, cert.kappa, cert.kappa_max, cert.kappa_claimed, cert.origin, cert.per_mode, cert.scope, (*cert.notes, note), "LMI")
+
+
+def no_certificate(n: int, why: str) -> Certificate:
+    """The placeholder used when no certificate verified but the tube relation, which needs none, may serve.
+
+    ``P`` is the identity and both rates are 0: nothing about the system is claimed. Every
+    condition that needs a Lyapunov function is reported as not evaluated (``origin == "none"``).
+
+    Parameters
+    ----------
+    n : int
+        State dimension.
+    why : str
+        The certificate failure, kept as a note.
+
+    Returns
+    -------
+    Certificate
+    """
+    note = f"no verified certificate ({why}); the exact tube needs none, so only it is evaluated"
+    return Certificate(np.eye(n), 0.0, 0.0, None, "none", (), "none", (note,), "none verified")

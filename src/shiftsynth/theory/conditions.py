@@ -16,12 +16,48 @@ from shiftsynth.theory.probabilistic import homogeneous_second_moment, source_mo
 from shiftsynth.theory.spectrum import spectrum
 from shiftsynth.theory.tube_condition import tube_result
 
-__all__ = ["BUILDERS", "NOISE_FREE", "PROBABILISTIC", "exact_eps", "exact_floor"]
+__all__ = ["BUILDERS", "NOISE_FREE", "PROBABILISTIC", "TEXT", "exact_eps", "exact_floor", "not_evaluated"]
+
+
+#: title and relation (in words) of each condition that needs a verified certificate
+TEXT = {
+    "exact_moment": (
+        "exact-moment condition (linear systems)",
+        "E[(x - Hbar(x_q))^T P (x - Hbar(x_q))] <= c*  (exact second moments, docs/theory.md)",
+    ),
+    "theorem1": (
+        "Theorem 1 (Lyapunov function, noise-free outputs)",
+        "E[V(x, Hbar(x_q))] <= alpha_low(eps^2)",
+    ),
+    "theorem2": (
+        "Theorem 2 (KL function beta, noise-free outputs)",
+        "(E||x - Hbar(x_q)||^2)^(1/2) <= eps",
+    ),
+    "theorem3": (
+        "Theorem 3 (Lyapunov function, probabilistic outputs)",
+        "E[V(x, H_q(x_q))] <= alpha_low(eps^2)",
+    ),
+    "theorem4": (
+        "Theorem 4 (KL function beta, probabilistic outputs)",
+        "(E||x - H_q(x_q)||^2)^(1/2) <= eps",
+    ),
+    "exact_moment_q": (
+        "exact-moment condition, probabilistic outputs (linear systems)",
+        "E[(x - H_q(x_q))^T P (x - H_q(x_q))] <= c*  (exact second moments, probabilistic outputs)",
+    ),
+    "corollary1": (
+        "Corollary 1 (noise-free system, Lyapunov function)",
+        "V(x, Hbar(x_q)) <= lambda_min eps^2  (noise-free system)",
+    ),
+    "corollary2": (
+        "Corollary 2 (noise-free system, KL function beta)",
+        "||x - Hbar(x_q)|| <= eps  (noise-free system)",
+    ),
+}
 
 
 def _exact_moment_result(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "E[(x - Hbar(x_q))^T P (x - Hbar(x_q))] <= c*  (exact second moments, docs/theory.md)"
-    title = "exact-moment condition (linear systems)"
+    title, rel = TEXT["exact_moment"]
     if not ctx.linear:
         r = Reading(False, None, None, reason="needs linear (or affine, switched) drift with linear or additive diffusion")
         return TheoremResult("exact_moment", title, "noise-free", rel, r)
@@ -77,8 +113,7 @@ def exact_floor(ctx: Context, a: float) -> float | None:
 
 
 def _theorem1(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "E[V(x, Hbar(x_q))] <= alpha_low(eps^2)"
-    title = "Theorem 1 (Lyapunov function, noise-free outputs)"
+    title, rel = TEXT["theorem1"]
     kf, tau = ctx.kf, ctx.params.tau
     e1 = 1 - math.exp(-kf.kappa * tau)
     rho = kf.rho_step(ctx.mu, tau)
@@ -110,8 +145,7 @@ def _theorem1(ctx: Context, N: int, eps_req) -> TheoremResult:
 
 
 def _theorem2(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "(E||x - Hbar(x_q)||^2)^(1/2) <= eps"
-    title = "Theorem 2 (KL function beta, noise-free outputs)"
+    title, rel = TEXT["theorem2"]
     kf, tau = ctx.kf, ctx.params.tau
     b = kf.c_up / kf.lmin * math.exp(-kf.kappa * tau)
     gamma = ctx.kf_slack.gamma(ctx.mu)
@@ -149,8 +183,7 @@ def _eta_hat(ctx: Context, N: int, P=None) -> tuple[float, float]:
 
 
 def _theorem3(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "E[V(x, H_q(x_q))] <= alpha_low(eps^2)"
-    title = "Theorem 3 (Lyapunov function, probabilistic outputs)"
+    title, rel = TEXT["theorem3"]
     kf, tau = ctx.kf, ctx.params.tau
     e1 = 1 - math.exp(-kf.kappa * tau)
     rho = kf.rho_step(ctx.mu, tau)
@@ -171,8 +204,7 @@ def _theorem3(ctx: Context, N: int, eps_req) -> TheoremResult:
 
 
 def _theorem4(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "(E||x - H_q(x_q)||^2)^(1/2) <= eps"
-    title = "Theorem 4 (KL function beta, probabilistic outputs)"
+    title, rel = TEXT["theorem4"]
     kf, tau = ctx.kf, ctx.params.tau
     b = kf.c_up / kf.lmin * math.exp(-kf.kappa * tau)
     printed_readings = printed.theorem4(ctx, N, eps_req)
@@ -199,8 +231,7 @@ def _theorem4(ctx: Context, N: int, eps_req) -> TheoremResult:
 
 
 def _exact_moment_q(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "E[(x - H_q(x_q))^T P (x - H_q(x_q))] <= c*  (exact second moments, probabilistic outputs)"
-    title = "exact-moment condition, probabilistic outputs (linear systems)"
+    title, rel = TEXT["exact_moment_q"]
     if not ctx.linear:
         return TheoremResult("exact_moment_q", title, "probabilistic", rel, Reading(False, None, None, reason="needs a linear system"))
     a = ctx.moment_prep().a
@@ -221,8 +252,7 @@ def _exact_moment_q(ctx: Context, N: int, eps_req) -> TheoremResult:
 
 
 def _corollary1(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "V(x, Hbar(x_q)) <= lambda_min eps^2  (noise-free system)"
-    title = "Corollary 1 (noise-free system, Lyapunov function)"
+    title, rel = TEXT["corollary1"]
     kf, tau = ctx.kf, ctx.params.tau
     kmax = ctx.cert.kappa_max
     contraction = math.exp(-kmax * tau / 2)
@@ -253,8 +283,7 @@ def _corollary1(ctx: Context, N: int, eps_req) -> TheoremResult:
 
 
 def _corollary2(ctx: Context, N: int, eps_req) -> TheoremResult:
-    rel = "||x - Hbar(x_q)|| <= eps  (noise-free system)"
-    title = "Corollary 2 (noise-free system, KL function beta)"
+    title, rel = TEXT["corollary2"]
     kf, tau = ctx.kf, ctx.params.tau
     b1 = math.sqrt(kf.c_up / kf.lmin) * math.exp(-ctx.cert.kappa_max * tau / 2)
     terms = {"beta(eps,tau)/eps": b1}
@@ -303,3 +332,11 @@ BUILDERS = {
     "theorem3": _theorem3,
     "theorem4": _theorem4,
 }
+
+
+def not_evaluated(name: str, why: str) -> TheoremResult:
+    """A condition that needs a verified certificate, when none verified (see :func:`~shiftsynth.theory.certificate.no_certificate`)."""
+    title, rel = TEXT[name]
+    family = "probabilistic" if name in PROBABILISTIC else "noise-free"
+    reason = f"not evaluated: {why}; it needs a verified certificate, the exact tube does not"
+    return TheoremResult(name, title, family, rel, Reading(False, None, None, None, reason))

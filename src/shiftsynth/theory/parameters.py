@@ -20,7 +20,7 @@ from shiftsynth.core.memory import format_count
 from shiftsynth.core.spec import AbstractionParams, Inputs, System
 from shiftsynth.errors import CapacityError
 from shiftsynth.theory.certificate import Certificate
-from shiftsynth.theory.conditions import BUILDERS, NOISE_FREE, PROBABILISTIC, exact_eps, exact_floor
+from shiftsynth.theory.conditions import BUILDERS, NOISE_FREE, PROBABILISTIC, exact_eps, exact_floor, not_evaluated
 from shiftsynth.theory.context import DEFAULT_BUDGET, Context, resolve_source
 from shiftsynth.theory.lower import worst_case_lower
 from shiftsynth.theory.spectrum import spectrum
@@ -80,7 +80,7 @@ def analyse(
     -------
     Analysis
     """
-    cands = _moment_candidates(system, inputs, params, cert) if system.is_linear and cert.origin != "given" else []
+    cands = _moment_candidates(system, inputs, params, cert) if system.is_linear and cert.origin not in ("given", "none") else []
     ctx = Context(system, inputs, params, cert, initial, budget, cands, refine=objective == "eps")
     eps_req = params.epsilon
     N0 = params.N
@@ -94,7 +94,10 @@ def analyse(
         )
     theorems = {}
     for name, build in BUILDERS.items():
-        res = build(ctx, N0, target_epsilon(name, eps_req, params))
+        if cert.verified or name == "tube":
+            res = build(ctx, N0, target_epsilon(name, eps_req, params))
+        else:  # no certificate verified: only the tube, which needs none
+            res = not_evaluated(name, "no certificate verified (see the certificate's note)")
         theorems[res.name] = res
     in_use = _choose(theorems, params, ctx.noisy, eps_req)
     data = summary_data(ctx, N0, theorems, in_use)
@@ -164,7 +167,7 @@ def _horizon_for(ctx: Context, eps_req) -> int:
     if eps_req is None:
         raise ValueError("give [abstraction].N or [abstraction].epsilon")
     candidates = []
-    if ctx.linear and ctx.params.outputs == "noise-free":
+    if ctx.linear and ctx.params.outputs == "noise-free" and ctx.cert.verified:
         a = ctx.moment_prep().a
         if a < 1:
             floor = exact_floor(ctx, a)
@@ -177,7 +180,7 @@ def _horizon_for(ctx: Context, eps_req) -> int:
                     n += 1
     if ctx.linear and ctx.params.outputs == "noise-free":
         candidates += _tube_horizon(ctx, eps_req)
-    if not candidates:
+    if not candidates and ctx.cert.verified:
         family = PROBABILISTIC if ctx.params.outputs == "probabilistic" else NOISE_FREE
         for name in family:
             if name in ("exact_moment", "tube") or (ctx.noisy and name.startswith("corollary")):

@@ -126,6 +126,15 @@ def _grid(ctx, N: int) -> dict:
     }
 
 
+def _radii(ctx, eps_show) -> dict:
+    """The x0 radii of Theorems 5 and 6 (Theorem 5's relate x0 through V: none without a certificate)."""
+    out = {"theorem5_radius": None, "theorem5_radius_as_printed": None}
+    if ctx.cert.verified and eps_show is not None:
+        kf, pc = ctx.kf, printed.constants(ctx)
+        out = {"theorem5_radius": eps_show * math.sqrt(kf.lmin / kf.c_up), "theorem5_radius_as_printed": eps_show * math.sqrt(pc.lmin / pc.lmax)}
+    return {**out, "theorem6_radius": eps_show}
+
+
 def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
     x0 = ctx.initial
     if x0 is None:
@@ -141,11 +150,7 @@ def _initial(ctx, N: int, theorems: dict, in_use) -> dict:
     certified = cert is not None and (eps_req is None or cert <= eps_req)
     eps = eps_req if (certified and eps_req is not None) else cert
     radius_sound = None if eps is None else eps * math.sqrt(kf.lmin / kf.c_up)
-    pc = printed.constants(ctx)
-    eps_show = eps_req if eps_req is not None else eps
-    out["theorem5_radius"] = None if eps_show is None else eps_show * math.sqrt(kf.lmin / kf.c_up)
-    out["theorem5_radius_as_printed"] = None if eps_show is None else eps_show * math.sqrt(pc.lmin / pc.lmax)
-    out["theorem6_radius"] = eps_show
+    out.update(_radii(ctx, eps_req if eps_req is not None else eps))
     if not certified:
         out["covered"] = False
         why = "no sound condition certifies the requested eps" if eps_req is not None else "no relation certified"
@@ -207,9 +212,32 @@ def _tube_initial(ctx, N: int, eps: float) -> dict:
     }
 
 
+def _without_certificate(ctx, N: int) -> dict:
+    """The certificate-dependent parts of :func:`summary_data` when no certificate verified (same keys, no values)."""
+    none = "- (no verified certificate)"
+    names = ("alpha_low", "alpha_up", "beta", "rho", "hat_gamma")
+    exact = ctx.eta_exact(N)
+    eta_keys = ("numerical", "bound", "lemma1", "lemma2", "lemma1_as_printed", "P_norm")
+    return {
+        "kfunctions": {"sound": dict.fromkeys(names, none), "as_printed": dict.fromkeys(names, none), "alpha_up_ratio": None},
+        "eta": {"exact": _f(exact), **dict.fromkeys(eta_keys), "source": np.asarray(ctx.x_s).tolist(), "source_origin": "given"},
+        "noise": {
+            "h_one_step": _f(ctx.h1(N)),
+            "h_one_step_meaning": "sup over abstract outputs and inputs of E||xi - xibar||_2^2 after one period",
+            "h_as_printed": None,
+        },
+        "criterion": {"value": None, "kappa": None, "with_kappa_verified": None, "meaning": "needs a verified certificate (a rate kappa)"},
+        "grid": {"states": None, "reason": "needs a verified certificate"},
+    }
+
+
 def summary_data(ctx: Context, N: int, theorems: dict, in_use: str | None) -> dict:
     """Assemble the JSON-ready parts of an analysis."""
     L = ctx.L
+    if not ctx.cert.verified:
+        parts = _without_certificate(ctx, N)
+    else:
+        parts = {"kfunctions": _kfunctions(ctx), "eta": _eta(ctx, N), "noise": _noise(ctx, N), "criterion": _criterion(ctx), "grid": _grid(ctx, N)}
     return {
         "system": {
             "name": ctx.system.name,
@@ -225,12 +253,8 @@ def summary_data(ctx: Context, N: int, theorems: dict, in_use: str | None) -> di
         "n_states": L**N,
         "n_transitions": L ** (N + 1),
         "certificate": _certificate(ctx),
-        "kfunctions": _kfunctions(ctx),
-        "eta": _eta(ctx, N),
-        "noise": _noise(ctx, N),
-        "criterion": _criterion(ctx),
-        "grid": _grid(ctx, N),
-        "grid_states": _grid(ctx, N)["states"],
+        **parts,
+        "grid_states": parts["grid"]["states"],
         "initial": _initial(ctx, N, theorems, in_use),
         "in_use": in_use,
     }

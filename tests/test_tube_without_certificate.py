@@ -1,0 +1,88 @@
+"""The exact tube needs no certificate: a certificate that fails to verify must not stop check or synthesize.
+
+Issue 14: ``check`` exited 3 when the certificate failed although the tube relation (THEORY 4c) needs
+none. Under ``relation = "tube"`` the failure is a note; under ``auto`` the tube is chosen and the
+failure is a note; a relation that needs the certificate still fails (exit 3 for a solver failure,
+exit 2 for a given P that does not verify, exit 1 for an unstable system).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from shiftsynth.cli.main import main
+from shiftsynth.errors import SolverError
+
+
+def _solver_fails(monkeypatch):
+    import shiftsynth.pipeline.prepare as prepare
+
+    def fail(*args, **kwargs):
+        raise SolverError("no certificate verified in double precision", hint="give [certificate].P")
+
+    monkeypatch.setattr(prepare, "find_certificate", fail)
+
+
+def _spec(examples, tmp_path, relation: str | None = None, extra: str = "") -> str:
+    text = (examples / "traffic_discrete.toml").read_text(encoding="utf-8")
+    if relation is not None:
+        assert "[abstraction]\n" in text and "relation =" not in text
+        text = text.replace("[abstraction]\n", f'[abstraction]\nrelation = "{relation}"\n')
+    path = tmp_path / "spec.toml"
+    path.write_text(text + extra, encoding="utf-8")
+    return str(path)
+
+
+def _check(args, capsys) -> tuple[int, dict]:
+    code = main(["check", *args, "--json", "--no-cache"])
+    return code, json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("relation", [None, "tube"])
+def test_solver_failure_of_the_certificate_leaves_the_tube(examples, tmp_path, monkeypatch, capsys, relation):
+    """auto and tube: exit 0, the tube in use with the very eps of a run whose certificate verified, the failure a note."""
+    spec = _spec(examples, tmp_path, relation)
+    code, good = _check([spec], capsys)
+    assert code == 0 and good["in_use"] == "tube"
+    _solver_fails(monkeypatch)
+    code, doc = _check([spec], capsys)
+    assert code == 0, doc
+    assert doc["in_use"] == "tube" and doc["certified"] is True
+    assert doc["epsilon_certified"] == good["epsilon_certified"]
+    assert doc["certificate"]["origin"] == "none"
+    assert any("no certificate verified in double precision" in n and "tube needs none" in n for n in doc["notes"])
+    for name in ("theorem1", "theorem2", "corollary1", "exact_moment"):
+        assert doc["theorems"][name]["epsilon"] is None
+        assert "needs a verified certificate" in doc["theorems"][name]["reason"]
+
+
+def test_synthesize_goes_on_with_the_tube(examples, tmp_path, monkeypatch, capsys):
+    """synthesize under auto: the same realizability and winning states as with a verified certificate."""
+    spec = _spec(examples, tmp_path)
+    assert main(["synthesize", spec, "--json", "--out", str(tmp_path / "a")]) == 0
+    good = json.loads(capsys.readouterr().out)
+    _solver_fails(monkeypatch)
+    assert main(["synthesize", spec, "--json", "--out", str(tmp_path / "b")]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["realizable"] is True and doc["winning_states"] == good["winning_states"]
+    assert doc["initial_winning_states"] == good["initial_winning_states"]
+
+
+def test_a_relation_that_needs_the_certificate_still_fails(examples, tmp_path, monkeypatch, capsys):
+    """exact-moment (and theorem1) need P: a solver failure stays exit 3 with its hint."""
+    _solver_fails(monkeypatch)
+    for relation in ("exact-moment", "theorem1"):
+        code, doc = _check([_spec(examples, tmp_path, relation)], capsys)
+        assert code == 3 and doc["error"]["type"] == "SolverError" and doc["error"]["hint"] == "give [certificate].P"
+
+
+def test_a_given_P_that_does_not_verify_is_a_note_for_the_tube(examples, tmp_path, capsys):
+    """A wrong [certificate].P: a note under relation = "tube"; still bad input (exit 2) for a relation that uses it."""
+    bad = "\n[certificate]\nP = [[1, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 0, 1, 0, 0], [0, 0, 0, 1, 0], [0, 0, 0, 0, -1]]\n"
+    code, doc = _check([_spec(examples, tmp_path, "tube", bad)], capsys)
+    assert code == 0 and doc["in_use"] == "tube" and doc["certificate"]["origin"] == "none"
+    assert any("not positive definite" in n for n in doc["notes"])
+    code, doc = _check([_spec(examples, tmp_path, "theorem1", bad)], capsys)
+    assert code == 2 and "not positive definite" in doc["error"]["message"]
