@@ -86,3 +86,59 @@ def test_a_given_P_that_does_not_verify_is_a_note_for_the_tube(examples, tmp_pat
     assert any("not positive definite" in n for n in doc["notes"])
     code, doc = _check([_spec(examples, tmp_path, "theorem1", bad)], capsys)
     assert code == 2 and "not positive definite" in doc["error"]["message"]
+
+
+SCALED = """
+[system]
+time = "continuous"
+A = [[-1.0, 1e12], [0.0, -2.0]]
+B = [[1.0], [0.0]]
+
+[inputs]
+modes = {{ a = [0.0], b = [1.0] }}
+
+[abstraction]
+tau = 0.5
+N = 3
+relation = "{relation}"
+source = [0.0, 0.0]
+
+[propositions]
+ok = {{ box = [[-10, 10], [-10, 10]] }}
+
+[specification]
+formula = "G ok"
+"""
+
+
+def _no_certificate_verifies(monkeypatch):
+    """Neither the Lyapunov family nor the LMI verifies (the numerical failure of test_lyapunov, through the CLI)."""
+    import numpy as np
+
+    import shiftsynth.theory.certificate as certmod
+    import shiftsynth.theory.quadratic as quad
+    from shiftsynth.errors import CertificateError
+
+    def no_candidate(*args, **kwargs):
+        return quad.Candidate(np.eye(2), -1.0, (), "none", (("Lyapunov equation, shift 0", -1.0, 1e23),))
+
+    def lmi_fails(*args, **kwargs):
+        raise CertificateError("no quadratic certificate found: the LMI is infeasible at every positive rate")
+
+    monkeypatch.setattr(quad, "lyapunov_certificate", no_candidate)
+    monkeypatch.setattr(certmod, "search_certificate", lmi_fails)
+
+
+def test_cli_numerical_certificate_failure_is_exit_3_with_a_hint_when_the_relation_needs_it(tmp_path, monkeypatch, capsys):
+    """A stable system whose certificate fails numerically: exit 3 with the hint (never bad input) for exact-moment;
+    under auto the tube is chosen and the failure is a note (exit 0)."""
+    _no_certificate_verifies(monkeypatch)
+    p = tmp_path / "scaled.toml"
+    p.write_text(SCALED.format(relation="exact-moment"), encoding="utf-8")
+    assert main(["check", str(p), "--no-cache"]) == 3
+    err = capsys.readouterr().err
+    assert "SOLVER failure" in err and "[certificate].P" in err and "rescale the state" in err and "Traceback" not in err
+    p.write_text(SCALED.format(relation="auto"), encoding="utf-8")
+    code, doc = _check([str(p)], capsys)
+    assert code == 0 and doc["in_use"] == "tube" and doc["certificate"]["origin"] == "none"
+    assert any("SOLVER failure" in n for n in doc["notes"])
