@@ -382,11 +382,15 @@ def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Ri
     """``[max sqrt(c_i), its state, its letter, max b, max k]`` over the chunks of one horizon."""
     L = affine.n_letters
     q_shared = all(np.array_equal(wn.Q[l], wn.Q[0]) for l in range(L))
+    q_zero = [not np.any(wn.q[l]) for l in range(L)]
+    # without a linear noise term 2 q^T h + r is r at every state (the same float: 2 (+-0) + r); g needs no + q
+    lin_const = [2 * np.float64(0.0) + wn.r[l] for l in range(L)]
     best = [-1.0, -1, -1, 0.0, 0.0]
     for start, Y, D in chunks:
+        shared_D = q_shared and len(D) == 1
         # transposed layout: reductions over the n state components become n row additions
-        Yt = np.ascontiguousarray(Y.T)
-        if q_shared and len(D) == 1:
+        Yt = np.ascontiguousarray(Y.T) if shared_D or not all(q_zero) or not all(wn.Q_zero) else None
+        if shared_D:
             YQt = wn.Q[0] @ Yt
             hQh = np.sum(YQt * Yt, axis=0)
             W = Rinv @ YQt
@@ -395,13 +399,13 @@ def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Ri
             Ad = affine.Ad[l]
             delta = D @ Ad.T  # (1, n) for a shared Ad, else (M, n)
             Pd = delta @ P
-            lin_q = 2 * (wn.q[l] @ Yt) + wn.r[l]
-            if q_shared and len(D) == 1:
+            lin_q = lin_const[l] if q_zero[l] else 2 * (wn.q[l] @ Yt) + wn.r[l]
+            if shared_D:
                 c = Rinv @ (Pd[0] @ Ad + wn.q[l])
                 b2 = WW + 2 * (c @ W) + c @ c
                 k = float(Pd[0] @ delta[0]) + hQh + lin_q
             elif wn.Q_zero[l]:  # no state-dependent noise: g = Ad^T P delta + q, k without the h^T Q h term
-                gR = Rinv @ (Pd @ Ad + wn.q[l]).T
+                gR = Rinv @ (Pd @ Ad if q_zero[l] else Pd @ Ad + wn.q[l]).T
                 b2 = np.sum(gR * gR, axis=0)
                 k = np.sum(Pd * delta, axis=1) + lin_q
             else:
