@@ -142,3 +142,35 @@ def test_cli_numerical_certificate_failure_is_exit_3_with_a_hint_when_the_relati
     code, doc = _check([str(p)], capsys)
     assert code == 0 and doc["in_use"] == "tube" and doc["certificate"]["origin"] == "none"
     assert any("SOLVER failure" in n for n in doc["notes"])
+
+
+NEAR_ONE = """
+[system]
+time = "discrete"
+A = [[0.99999999999999, 0.0], [0.0, 0.5]]
+B = [[1.0, 0.0], [0.0, 1.0]]
+
+[inputs]
+modes = { a = [0.001, 0.0], b = [0.0, 0.001] }
+
+[abstraction]
+tau = 1
+N = 4
+relation = "tube"
+source = [0.0, 0.0]
+
+[propositions]
+safe = { box = [[-10, 10], [-10, 10]] }
+
+[specification]
+formula = "G safe"
+"""
+
+
+def test_a_named_relation_that_certifies_nothing_is_not_certified(tmp_path, capsys):
+    """relation = "tube" where the tube gives no eps (Ad contracts too slowly) said 'certified: eps = -' and exit 0."""
+    p = tmp_path / "near_one.toml"
+    p.write_text(NEAR_ONE, encoding="utf-8")
+    code, doc = _check([str(p)], capsys)
+    assert code == 1 and doc["in_use"] == "tube" and doc["epsilon_certified"] is None and doc["certified"] is False
+    assert doc["verdict"].startswith("NOT certified: exact tube") and "not stable enough" in doc["verdict"]

@@ -165,6 +165,9 @@ def certified_verdict(a: Analysis) -> tuple[bool, str]:
     eps = res.epsilon
     if a.relation is not None and a.relation.delta is not None and eps is not None:
         eps = eps + a.relation.delta  # S_q: relation precision plus the label inflation
+    if eps_req is None and eps is None:  # a relation asked for by name that certifies nothing here
+        reason = f": {res.reason}" if res.reason else ""
+        return False, f"NOT certified: {a.theorems[a.in_use].title} certifies no precision at N = {a.N}{reason}"
     if eps_req is None:
         return True, f"certified: eps = {_g(eps)} at N = {a.N} by {a.theorems[a.in_use].title}"
     if eps is not None and eps <= eps_req:
