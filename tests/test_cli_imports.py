@@ -68,3 +68,14 @@ def test_the_api_loads_lazily_and_keeps_functions():
     code = "import shiftsynth.pipeline.synthesize, shiftsynth, shiftsynth.pipeline as p; print(callable(p.synthesize), shiftsynth.synthesize is p.synthesize)"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True).stdout.split()
     assert out == ["True", "True"]
+
+
+def test_synthesize_of_a_small_automaton_imports_no_sparse_graphs_or_closed_loop(tmp_path):
+    """QUEST's traffic safety game: no scipy.sparse (small automata use dense reachability), no closed loop or plots."""
+    mods = _modules_after(
+        "import contextlib, io\nfrom shiftsynth.cli.main import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        f"    main(['synthesize', 'examples/quest_traffic.toml', '--N', '6', '--json', '--out', {str(tmp_path)!r}])"
+    )
+    assert not [m for m in (*HEAVY, "scipy.sparse") if m in mods and m != "rich"]
+    assert not {"shiftsynth.pipeline.closedloop", "shiftsynth.refine"} & mods
