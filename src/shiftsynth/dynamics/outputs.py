@@ -178,8 +178,12 @@ def _suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
     return per_maps[key]
 
 
-#: the suffix products ``Phi_s`` of the largest size built, keyed by the drift matrices (they do not depend on bd)
-_PHI: dict = {}
+#: the suffix products ``Phi_s`` in use, keyed by the drift matrices (they do not depend on bd); weak values, so a
+#: table lives only while the tables of some maps hold it (no memory kept after the last maps are gone)
+_PHI: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+#: the largest table built up to this size is also held strongly, so the next stage's maps reuse it (bounded memory)
+KEEP_BYTES = 64 << 20
+_KEPT: list = []
 
 
 def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
@@ -197,20 +201,21 @@ def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
 def _switched_products(Ad: np.ndarray, n: int, levels: int, dtype) -> np.ndarray:
     """``Phi_s`` for all suffixes of length ``levels`` (letter least significant).
 
-    The outputs, the deltas (the same matrices with bd = 0) and every later stage's maps share
-    them: the table of the largest size built is kept, keyed by the matrices' bytes, so it is
-    computed once per process (the same products in the same order, so the same bits).
+    The outputs, the deltas (the same matrices with bd = 0) and the maps of any stage alive at the
+    same time share them, keyed by the matrices' bytes (the same products in the same order, so
+    the same bits); the largest one of at most :data:`KEEP_BYTES` outlives its maps.
     """
     key = (Ad.tobytes(), Ad.shape, n, levels, np.dtype(dtype).str)
-    if key in _PHI:
-        return _PHI[key]
+    Phi = _PHI.get(key)
+    if Phi is not None:
+        return Phi
     Phi = np.eye(n, dtype=dtype)[None]
     Ads = Ad.astype(dtype)
     for _ in range(levels):
         Phi = np.matmul(Ads[None, :, :, :], Phi[:, None, :, :]).reshape(-1, n, n)  # batched BLAS, letter least significant
-    if not _PHI or levels >= max(k[3] for k in _PHI):
-        _PHI.clear()
-        _PHI[key] = Phi
+    _PHI[key] = Phi
+    if Phi.nbytes <= KEEP_BYTES and (not _KEPT or Phi.nbytes >= _KEPT[0].nbytes):
+        _KEPT[:] = [Phi]
     return Phi
 
 
