@@ -178,6 +178,14 @@ def _suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
     return per_maps[key]
 
 
+#: the suffix products ``Phi_s`` in use, keyed by the drift matrices (they do not depend on bd); weak values, so a
+#: table lives only while the tables of some maps hold it (no memory kept after the last maps are gone)
+_PHI: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+#: the largest table built up to this size is also held strongly, so the next stage's maps reuse it (bounded memory)
+KEEP_BYTES = 64 << 20
+_KEPT: list = []
+
+
 def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
     Z = np.zeros((1, n), dtype=dtype)
     if affine.shared:
@@ -185,12 +193,30 @@ def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
         for _ in range(levels):
             Z = ((Z @ Ad.T)[:, None, :] + affine.bd.astype(dtype)[None]).reshape(-1, n)
         return np.linalg.matrix_power(affine.Ad[0], levels).astype(dtype), Z
-    Phi = np.eye(n, dtype=dtype)[None]
-    Ads = affine.Ad.astype(dtype)
     for _ in range(levels):
         Z = (np.einsum("mj,lij->mli", Z, affine.Ad) + affine.bd[None]).reshape(-1, n).astype(dtype)
+    return _switched_products(affine.Ad, n, levels, dtype), Z
+
+
+def _switched_products(Ad: np.ndarray, n: int, levels: int, dtype) -> np.ndarray:
+    """``Phi_s`` for all suffixes of length ``levels`` (letter least significant).
+
+    The outputs, the deltas (the same matrices with bd = 0) and the maps of any stage alive at the
+    same time share them, keyed by the matrices' bytes (the same products in the same order, so
+    the same bits); the largest one of at most :data:`KEEP_BYTES` outlives its maps.
+    """
+    key = (Ad.tobytes(), Ad.shape, n, levels, np.dtype(dtype).str)
+    Phi = _PHI.get(key)
+    if Phi is not None:
+        return Phi
+    Phi = np.eye(n, dtype=dtype)[None]
+    Ads = Ad.astype(dtype)
+    for _ in range(levels):
         Phi = np.matmul(Ads[None, :, :, :], Phi[:, None, :, :]).reshape(-1, n, n)  # batched BLAS, letter least significant
-    return Phi, Z
+    _PHI[key] = Phi
+    if Phi.nbytes <= KEEP_BYTES and (not _KEPT or Phi.nbytes >= _KEPT[0].nbytes):
+        _KEPT[:] = [Phi]
+    return Phi
 
 
 def iter_outputs(
