@@ -1,8 +1,8 @@
 """The Dask backend against the local one, bit for bit, on a LocalCluster of two worker processes.
 
-Two levels: the chunked arena's fixpoints (random labelled shift systems and automata of
-every acceptance kind, with and without an environment player, several chunk sizes) and the
-whole pipeline (``shiftsynth.synthesize`` on the traffic example at N = 10 and 11 with
+Three levels: labels computed on the workers by block ranges of the output tree (point and robust
+labels); the chunked arena's fixpoints (random labelled shift systems and automata of every
+acceptance kind, with and without an environment player, several chunk sizes); and the whole pipeline (``shiftsynth.synthesize`` on the traffic example at N = 10 and 11 with
 safety, Büchi, generalised Büchi, co-Büchi and parity objectives, on the same cluster through
 ``scheduler=``). Winning regions, attractor layers, parity moves, strategies and schedules
 must be identical. Without ``dask[distributed]`` the module skips, saying so.
@@ -106,6 +106,7 @@ def test_pipeline_identical(client, kind):
     local = shiftsynth.synthesize(TRAFFIC, formula=FORMULAS[kind], N=N)
     remote = shiftsynth.synthesize(TRAFFIC, formula=FORMULAS[kind], N=N, backend="dask", scheduler=client.scheduler.address, chunk_states=3**8)
     assert local.automaton.kind == kind
+    assert np.array_equal(remote.abstracted.abstraction.state_labels, local.abstracted.abstraction.state_labels)
     assert remote.solution.info["backend"] == {"name": "dask", "chunks": 3 ** (N - 8), "chunk_states": 3**8}
     assert np.array_equal(remote.solution.initial_win, local.solution.initial_win)
     assert remote.solution.info["winning_states"] == local.solution.info["winning_states"] > 0
@@ -164,3 +165,26 @@ def test_missing_dask_names_the_extra(monkeypatch, capsys):
             pass
     assert main(["synthesize", TRAFFIC, "--N", "6", "--backend", "dask"]) == 2
     assert "shiftsynth[dask]" in capsys.readouterr().err
+
+
+ROBUST = '\n[abstraction]\nlabelling = "robust"\n'
+
+
+@pytest.mark.parametrize(("spec", "N", "extra"), [(TRAFFIC, 12, ""), (TRAFFIC, 11, ROBUST), ("examples/quest_thermal10.toml", 11, "")])
+def test_labels_on_workers_bit_identical(client, monkeypatch, tmp_path, spec, N, extra):
+    """Outputs and labels computed on the workers, block range by block range, equal the in-process pass."""
+    import shiftsynth.abstractor.parallel as parallel
+    from shiftsynth.pipeline.backend import unordered_map
+
+    monkeypatch.setattr(parallel, "TASK_STATES", 2 * 3**8)  # several ranges, returned in any order
+    path = Path(spec)
+    if extra:
+        text = path.read_text().replace("[abstraction]\n", extra.lstrip("\n"), 1)
+        path = tmp_path / "robust.toml"  # the eps-ball around each output must lie in the set
+        path.write_text(text)
+    cert = shiftsynth.certify(path, N=N)
+    local = shiftsynth.abstract(cert)
+    remote = shiftsynth.abstract(cert, run=unordered_map(client))
+    assert np.array_equal(remote.abstraction.state_labels, local.abstraction.state_labels)
+    assert remote.abstraction.info["labels"] == local.abstraction.info["labels"]
+    assert len(np.unique(local.abstraction.state_labels)) > 1  # the labels say something

@@ -16,6 +16,7 @@ import numpy as np
 
 from shiftsynth.abstractor.estimate import estimate_abstraction
 from shiftsynth.abstractor.labels import LabelStats, label_letters, label_moments, label_points
+from shiftsynth.abstractor.parallel import label_ranges
 from shiftsynth.abstractor.rounding import float32_error_bound
 from shiftsynth.core.abstraction import Abstraction, label_dtype
 from shiftsynth.core.memory import StageMeter, check_fits, format_count
@@ -70,6 +71,7 @@ def build_abstraction(
     keep_outputs: bool = False,
     memory_limit: int | None = None,
     progress: Callable[[float], None] | None = None,
+    run: Callable | None = None,
 ) -> Built:
     """Compute labels (and optionally outputs) of all ``L^N`` symbolic states.
 
@@ -94,6 +96,12 @@ def build_abstraction(
         Bytes allowed (default: 90 % of the available memory).
     progress : callable, optional
         Called with the fraction of states done.
+    run : callable, optional
+        ``run(fn, items)`` evaluating ``fn`` on every item elsewhere (the Dask backend's
+        workers), results in any order: noise-free outputs and their labels are then
+        computed there, block range by block range, with the same floats
+        (:mod:`shiftsynth.abstractor.parallel`). Kept outputs and probabilistic
+        outputs are computed in this process.
 
     Returns
     -------
@@ -117,9 +125,8 @@ def build_abstraction(
         onestep = one_step(system, inputs, params.tau, probe=x_s[None])
     labels = np.zeros(L**N, dt)
     outputs = np.empty((L**N, system.n), np.float32 if itemsize == 4 else np.float64) if keep_outputs else None
-    variances = None
+    variances, round_err = None, 0.0
     stats = LabelStats([n for n, _ in out_props])
-    round_err = 0.0
     if params.outputs == "probabilistic":
         labelling, variances = _label_probabilistic(
             system, inputs, params, onestep, x_s, N, out_props, out_bits, labels, outputs, stats, meter, keep_outputs, progress
@@ -130,7 +137,7 @@ def build_abstraction(
         labelling = params.labelling
         robust = _robust_radius(params, eps, round_err)
         with meter.stage("outputs and labels"):
-            _label_points(onestep, x_s, N, itemsize, out_props, out_bits, robust, stats, labels, outputs, progress)
+            _label_points(onestep, x_s, N, itemsize, out_props, out_bits, robust, stats, labels, outputs, progress, run)
     letters = label_letters(mode_props, mode_bits, inputs.n_modes, inputs.n_adversarial, dt)
     eps_total = None if eps is None else eps + round_err
     notes = _notes(params, stats, out_props, eps_total, params.outputs == "probabilistic", labelling)
@@ -213,9 +220,14 @@ def _robust_radius(params: AbstractionParams, eps, round_err: float):
     return eps + round_err
 
 
-def _label_points(onestep, x_s, N: int, itemsize: int, out_props, out_bits, robust, stats, labels, outputs, progress) -> None:
-    """Label the noise-free outputs chunk by chunk (and keep them when ``outputs`` is given)."""
+def _label_points(onestep, x_s, N: int, itemsize: int, out_props, out_bits, robust, stats, labels, outputs, progress, run=None) -> None:
+    """Label the noise-free outputs chunk by chunk (and keep them when ``outputs`` is given); on workers with ``run``."""
     dtype = np.float32 if itemsize == 4 else np.float64
+    if run is not None and outputs is None:
+        label_ranges(
+            run, onestep, x_s, N, labels, stats, max_rows=CHUNK_ROWS, dtype=dtype, props=out_props, bits=out_bits, robust=robust, progress=progress
+        )
+        return
     total = len(labels)
     done = 0
     for start, Y in iter_outputs(onestep, x_s, N, max_rows=CHUNK_ROWS, dtype=dtype):

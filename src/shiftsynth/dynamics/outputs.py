@@ -31,7 +31,7 @@ from shiftsynth.core.spec import Inputs, NonlinearDrift, System
 from shiftsynth.dynamics.integrators import drift_field, rk4
 from shiftsynth.dynamics.maps import AffineMaps, affine_maps
 
-__all__ = ["ADDITIVE_FROM", "OneStep", "all_outputs", "iter_outputs", "one_step", "prefix_level"]
+__all__ = ["ADDITIVE_FROM", "OneStep", "all_outputs", "iter_output_range", "iter_outputs", "one_step", "output_blocks", "prefix_level"]
 
 #: state dimension from which outputs of a shared-Ad system are formed as sums of precomputed vectors
 ADDITIVE_FROM = 64
@@ -219,6 +219,26 @@ def _switched_products(Ad: np.ndarray, n: int, levels: int, dtype) -> np.ndarray
     return Phi
 
 
+def output_blocks(L: int, N: int, max_rows: int = 1 << 21) -> tuple[int, int, int]:
+    """How :func:`iter_outputs` cuts ``L^N`` outputs: ``(blocks, rows per block, prefix length k)``.
+
+    Examples
+    --------
+    >>> output_blocks(3, 12, 1 << 16)
+    (9, 59049, 2)
+    >>> output_blocks(3, 5, 1 << 16)
+    (1, 243, 0)
+    """
+    total = L**N
+    if total <= max_rows:
+        return 1, total, 0
+    suffix = 0
+    while L ** (suffix + 1) <= max_rows and suffix < N:
+        suffix += 1
+    suffix = max(suffix, 1)
+    return L ** (N - suffix), L**suffix, N - suffix
+
+
 def iter_outputs(
     onestep: OneStep, x_s: np.ndarray, N: int, *, max_rows: int = 1 << 21, dtype: DTypeLike = np.float64
 ) -> Iterator[tuple[int, np.ndarray]]:
@@ -239,46 +259,53 @@ def iter_outputs(
     first_state : int
     Y : ndarray, shape (rows, n)
     """
+    blocks, _, _ = output_blocks(onestep.n_letters, N, max_rows)
+    yield from iter_output_range(onestep, x_s, N, 0, blocks, max_rows=max_rows, dtype=dtype)
+
+
+def iter_output_range(
+    onestep: OneStep, x_s: np.ndarray, N: int, first: int, stop: int, *, max_rows: int = 1 << 21, dtype: DTypeLike = np.float64
+) -> Iterator[tuple[int, np.ndarray]]:
+    """The blocks ``first .. stop - 1`` of :func:`iter_outputs` (see :func:`output_blocks`), the same floats.
+
+    Every block is computed from the same prefix outputs and suffix tables, so a block
+    range computed elsewhere (a worker of the Dask backend) is bit-identical to the
+    corresponding blocks of one pass.
+    """
     L, n = onestep.n_letters, onestep.n
-    total = L**N
-    if total <= max_rows:
-        yield 0, prefix_level(onestep, x_s, N, dtype)
+    blocks, block, k = output_blocks(L, N, max_rows)
+    if blocks == 1:
+        if first < 1 <= stop:
+            yield 0, prefix_level(onestep, x_s, N, dtype)
         return
-    suffix = 0
-    while L ** (suffix + 1) <= max_rows and suffix < N:
-        suffix += 1
-    suffix = max(suffix, 1)
-    k = N - suffix
     if _additive(onestep, dtype):
-        yield from _iter_additive(onestep, x_s, N, k)
+        yield from _iter_additive(onestep, x_s, N, k, first, stop)
         return
-    prefixes = prefix_level(onestep, x_s, k, dtype)
-    block = L**suffix
-    group = 1  # blocks are whole suffix subtrees, so chunk boundaries align across recursions
+    prefixes = prefix_level(onestep, x_s, k, dtype)  # blocks are whole suffix subtrees: one prefix each
     if onestep.affine is not None:
-        Phi, Z = _suffix_tables(onestep.affine, n, suffix, dtype)
-        for start in range(0, len(prefixes), group):
-            Yp = prefixes[start : start + group]
+        Phi, Z = _suffix_tables(onestep.affine, n, N - k, dtype)
+        for start in range(first, stop):
+            Yp = prefixes[start : start + 1]
             if Phi.ndim == 2:
                 Y = (Yp @ Phi.T)[:, None, :] + Z[None]
             else:
                 Y = np.matmul(Phi, Yp.T).transpose(2, 0, 1) + Z[None]  # (p, s, n): batched BLAS
             yield start * block, Y.reshape(-1, n)
         return
-    for start in range(0, len(prefixes), group):
-        Y = prefixes[start : start + group]
-        for _ in range(suffix):
+    for start in range(first, stop):
+        Y = prefixes[start : start + 1]
+        for _ in range(N - k):
             Y = onestep.step_all(Y, dtype)
         yield start * block, Y
 
 
-def _iter_additive(onestep: OneStep, x_s: np.ndarray, N: int, k: int) -> Iterator[tuple[int, np.ndarray]]:
+def _iter_additive(onestep: OneStep, x_s: np.ndarray, N: int, k: int, first: int, stop: int) -> Iterator[tuple[int, np.ndarray]]:
     """Blocks of :func:`iter_outputs` as sums of digit vectors: prefix part (k digits) plus the suffix table."""
     xN, W = _digit_vectors(onestep, x_s, N)
     heads = _sum_digits(W, N, 1, k, xN[None, :])
     tail = _sum_digits(W, N, k + 1, N, np.zeros((1, onestep.n)))
     block = tail.shape[0]
-    for start in range(heads.shape[0]):
+    for start in range(first, min(stop, heads.shape[0])):
         yield start * block, heads[start][None, :] + tail
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,6 +45,7 @@ def abstract(
     keep_outputs: bool = False,
     memory_limit: int | None = None,
     progress: Progress = SILENT,
+    run: Callable | None = None,
     **overrides: Any,
 ) -> Abstracted:
     """Compute the labels (and optionally the outputs) of all ``|U|^N`` symbolic states.
@@ -58,6 +60,9 @@ def abstract(
         Bytes allowed (default: 90 % of the available memory); a request
         estimated above it is refused before anything is allocated.
     progress : Progress
+    run : callable, optional
+        ``run(fn, items)`` on the workers of an open Dask backend (``Distributed.map`` of
+        :mod:`shiftsynth.pipeline.backend`): noise-free outputs and labels are computed there.
     **overrides
         See :func:`shiftsynth.load_spec`.
 
@@ -82,5 +87,6 @@ def abstract(
             keep_outputs=keep_outputs,
             memory_limit=memory_limit,
             progress=update,
+            run=run,
         )
     return Abstracted(certified=cert, abstraction=built.abstraction, outputs=built.outputs, variances=built.variances, stats=built.stats)

@@ -7,10 +7,11 @@ scheduler address likewise from ``--scheduler``, ``SHIFTSYNTH_SCHEDULER`` and
 ``[run].scheduler``; without one a ``LocalCluster`` with one single-threaded
 worker process per core is started for the solve and closed after it.
 
-Only the fixpoint solve runs on the workers (every iterate, chunked over shift
-states, persisted there); the winning region and the strategy's layers are then
-gathered into the in-process layout, so everything after the solve is the same
-on both backends, and so are the results, bit for bit.
+On the workers run the noise-free outputs and their labels (block ranges of the
+output tree, gathered into the label array) and the fixpoint solve (every iterate,
+chunked over shift states, persisted there); the winning region and the strategy's
+layers are then gathered into the in-process layout, so everything after the solve
+is the same on both backends, and so are the results, bit for bit.
 """
 
 from __future__ import annotations
@@ -20,12 +21,23 @@ import logging
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 from shiftsynth.core.spec import RunParams, Spec
 from shiftsynth.errors import MissingDependencyError, SolverError, SpecError
 
-__all__ = ["ENV_BACKEND", "ENV_SCHEDULER", "INSTALL_HINT", "dask_arena_factory", "solver_arena", "with_environment"]
+__all__ = [
+    "ENV_BACKEND",
+    "ENV_SCHEDULER",
+    "INSTALL_HINT",
+    "Distributed",
+    "dask_arena_factory",
+    "open_backend",
+    "solver_arena",
+    "unordered_map",
+    "with_environment",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -106,12 +118,47 @@ def dask_arena_factory(client: Any, chunk_states: int | None = None) -> Callable
     return make
 
 
+def unordered_map(client: Any) -> Callable:
+    """``run(fn, items)``: ``fn`` of every item on the workers, results as they finish (each is released then)."""
+    from distributed import as_completed
+
+    def run(fn: Callable, items: list) -> Iterator:
+        for future in as_completed(client.map(fn, items, pure=False)):
+            yield future.result()
+            future.release()
+
+    return run
+
+
+@dataclass(frozen=True, slots=True)
+class Distributed:
+    """An open Dask backend: what the abstraction and the solver use of it.
+
+    Parameters
+    ----------
+    arena : callable
+        In-process arena -> chunked arena on the cluster (:func:`dask_arena_factory`).
+    map : callable
+        ``map(fn, items)`` on the workers, results in completion order (:func:`unordered_map`).
+    """
+
+    arena: Callable
+    map: Callable
+
+
 @contextmanager
-def solver_arena(run: RunParams) -> Iterator[Callable | None]:
-    """The arena factory of the backend (None for ``local``), with its cluster open for the ``with`` block."""
+def open_backend(run: RunParams) -> Iterator[Distributed | None]:
+    """The backend of ``[run]`` (None for ``local``), with its cluster open for the ``with`` block."""
     if run.backend == "local":
         yield None
         return
     _require_dask()
     with _client(run.scheduler) as client:
-        yield dask_arena_factory(client, run.chunk_states)
+        yield Distributed(arena=dask_arena_factory(client, run.chunk_states), map=unordered_map(client))
+
+
+@contextmanager
+def solver_arena(run: RunParams) -> Iterator[Callable | None]:
+    """The arena factory of the backend (None for ``local``), with its cluster open for the ``with`` block."""
+    with open_backend(run) as backend:
+        yield None if backend is None else backend.arena

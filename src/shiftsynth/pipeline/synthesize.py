@@ -20,14 +20,14 @@ from shiftsynth.core.strategy import Schedule
 from shiftsynth.errors import SpecError, UnsupportedError
 from shiftsynth.ltl import translate as _translate
 from shiftsynth.pipeline.abstract import Abstracted, abstract
-from shiftsynth.pipeline.backend import solver_arena
+from shiftsynth.pipeline.backend import Distributed, open_backend
 from shiftsynth.pipeline.guards import check_synthesis
 from shiftsynth.pipeline.initial import InitialChoice, choose_initial
 from shiftsynth.pipeline.prepare import Certified, SpecSource, certify
 from shiftsynth.pipeline.progress import SILENT, Progress
 from shiftsynth.solvers.emptiness import nba_emptiness
 from shiftsynth.solvers.product import trace_letters
-from shiftsynth.solvers.synthesis import Solved, solve_only
+from shiftsynth.solvers.synthesis import solve_only
 from shiftsynth.solvers.synthesis import synthesize as _solve_and_extract
 from shiftsynth.specs import parse_formula
 
@@ -205,16 +205,21 @@ def synthesize(
         aut = automaton_for(spec, formula=formula)
     text = formula if formula is not None else spec.specification.formula
     check_synthesis(spec.inputs.n_letters, cert.N, aut.n_states, len(spec.propositions), spec=spec, overrides=overrides)
-    progress.stage(f"abstract: {spec.inputs.n_letters}^{cert.N} symbolic states")
-    with meter.stage("abstract"):
-        ab = abstract(cert, keep_outputs=keep_outputs, progress=progress)
-    if isinstance(aut, NondeterministicBuchi):
-        if spec.run.backend != "local":
-            logger.warning("the %s backend solves games of deterministic automata; this emptiness check runs in this process", spec.run.backend)
-        progress.stage("solve: emptiness of the product with a nondeterministic Büchi automaton")
-        sol, initial = _solve_nba(ab, aut, meter)
-        return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
-    first = _solve_game(ab, aut, spec, meter, progress)
+    with ExitStack() as cluster:
+        backend = _open_backend(spec, meter, progress, cluster)
+        progress.stage(f"abstract: {spec.inputs.n_letters}^{cert.N} symbolic states")
+        with meter.stage("abstract"):
+            ab = abstract(cert, keep_outputs=keep_outputs, progress=progress, run=None if backend is None else backend.map)
+        if isinstance(aut, NondeterministicBuchi):
+            if backend is not None:
+                logger.warning("the %s backend solves games of deterministic automata; this emptiness check runs in this process", spec.run.backend)
+            progress.stage("solve: emptiness of the product with a nondeterministic Büchi automaton")
+            sol, initial = _solve_nba(ab, aut, meter)
+            return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
+        progress.stage("solve: the game on the product with the automaton")
+        logger.info("plan: product of %d automaton states x %s abstract states (implicit arena)", aut.n_states, f"{ab.abstraction.n_states:,}")
+        with meter.stage("solve"):
+            first = solve_only(ab.abstraction, aut, arena_factory=None if backend is None else backend.arena)
     progress.stage("relate x0 to an abstract state")
     with meter.stage("refine initial state"):
         initial = choose_initial(cert, first.initial_win, ab.abstraction)
@@ -225,18 +230,13 @@ def synthesize(
     return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
 
 
-def _solve_game(ab: Abstracted, aut: DeterministicAutomaton, spec: Spec, meter: StageMeter, progress: Progress) -> Solved:
-    """The game on the backend of ``spec.run`` (a Dask cluster is started for it and closed after it)."""
-    with ExitStack() as cluster:
-        arena_factory = None
-        if spec.run.backend != "local":
-            progress.stage(f"start the {spec.run.backend} backend")
-            with meter.stage("start backend"):
-                arena_factory = cluster.enter_context(solver_arena(spec.run))
-        progress.stage("solve: the game on the product with the automaton")
-        logger.info("plan: product of %d automaton states x %s abstract states (implicit arena)", aut.n_states, f"{ab.abstraction.n_states:,}")
-        with meter.stage("solve"):
-            return solve_only(ab.abstraction, aut, arena_factory=arena_factory)
+def _open_backend(spec: Spec, meter: StageMeter, progress: Progress, stack: ExitStack) -> Distributed | None:
+    """The backend of ``spec.run``, open until ``stack`` closes (None for ``local``; a Dask cluster is started)."""
+    if spec.run.backend == "local":
+        return None
+    progress.stage(f"start the {spec.run.backend} backend")
+    with meter.stage("start backend"):
+        return stack.enter_context(open_backend(spec.run))
 
 
 def _solve_nba(ab: Abstracted, nba: NondeterministicBuchi, meter: StageMeter) -> tuple[Solution, InitialChoice]:
