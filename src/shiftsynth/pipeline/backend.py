@@ -5,7 +5,7 @@ or ``shiftsynth.synthesize(..., backend="dask")``), the environment variable
 ``SHIFTSYNTH_BACKEND``, the spec's ``[run].backend``, and ``local``. The
 scheduler address likewise from ``--scheduler``, ``SHIFTSYNTH_SCHEDULER`` and
 ``[run].scheduler``; without one a ``LocalCluster`` with one single-threaded
-worker process per core is started for the solve and closed after it.
+worker process per core is started before the abstraction and closed after the solve.
 
 On the workers run the noise-free outputs and their labels (block ranges of the
 output tree, gathered into the label array) and the fixpoint solve (every iterate,

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from shiftsynth.solvers.bits import bit_range, pack, spread, unpack, valid_mask
+from shiftsynth.solvers.product import combine_choices
 
 __all__ = [
     "choice_chunk",
@@ -125,26 +126,9 @@ def choice_chunk(*args: np.ndarray, C: int, E: int, quant: str, has_domain: bool
     """
     L = C * E
     us = [u[:, 0, :] for u in args[:L]]
-    ds = [d[:, 0, :] for d in args[L:]] if has_domain else [None] * L
-    out = np.empty((us[0].shape[0], C, 1, us[0].shape[1]), np.uint64)
-    for c in range(C):
-        acc: np.ndarray | None = None
-        present: np.ndarray | None = None
-        for e in range(E):
-            u, d = us[c * E + e], ds[c * E + e]
-            if quant == "any":
-                v = u if d is None else u & d
-                acc = v if acc is None else acc | v
-            else:
-                v = u if d is None else (u | ~d)
-                acc = v if acc is None else acc & v
-            if d is not None:
-                present = d if present is None else present | d
-        if quant == "all" and present is not None:
-            acc = acc & present
-        assert acc is not None  # E >= 1
-        out[:, c, 0] = acc
-    return out
+    ds = [d[:, 0, :] for d in args[L:]] if has_domain else None
+    out = combine_choices(us.__getitem__, None if ds is None else ds.__getitem__, C, E, quant, us[0].shape)
+    return out[:, :, None, :]
 
 
 def _collapse(P: np.ndarray, omask_c: np.ndarray) -> np.ndarray:

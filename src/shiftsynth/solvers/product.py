@@ -40,7 +40,7 @@ big-endian encoding of docs/theory.md) by :meth:`ShiftProductArena.to_bool`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -48,7 +48,7 @@ from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers.bits import bit_range, n_words, pack, spread, unpack, valid_mask
 
-__all__ = ["ShiftProductArena", "digit_reversal", "mode_letters", "output_letters", "reverse_digits", "trace_letters"]
+__all__ = ["ShiftProductArena", "combine_choices", "digit_reversal", "mode_letters", "output_letters", "reverse_digits", "trace_letters"]
 
 
 def _project(labels: np.ndarray, ab: Abstraction, prop_names: Sequence[str], kinds: set) -> np.ndarray:
@@ -147,6 +147,33 @@ def reverse_digits(A: np.ndarray, L: int, N: int) -> np.ndarray:
         for i in range(0, L**a, 256):
             out[r, :, i : i + 256] = T[r, i : i + 256].T
     return out.reshape(*lead, L**N)
+
+
+def combine_choices(block: Callable, domain: Callable | None, C: int, E: int, quant: str, shape: tuple[int, int]) -> np.ndarray:
+    """Per controlled mode ``c``: ``all``/``any`` over the environment's letters ``c E + e`` of their edge bits.
+
+    ``block(a)`` gives letter ``a``'s edge bits per block position (shape ``shape``), ``domain(a)``
+    (optional) the present ones. Shared by :meth:`ShiftProductArena.choice_pre` and the Dask
+    arena's chunk kernel, so both combine the letters in the same order, with the same operations.
+    """
+    out = np.empty((shape[0], C, shape[1]), np.uint64)
+    for c in range(C):
+        acc = present = None
+        for e in range(E):
+            u = block(c * E + e)
+            d = None if domain is None else domain(c * E + e)
+            if quant == "any":
+                v = u if d is None else u & d
+                acc = v if acc is None else acc | v
+            else:
+                v = u if d is None else (u | ~d)
+                acc = v if acc is None else acc & v
+            if d is not None:
+                present = d if present is None else present | d
+        if quant == "all" and present is not None:
+            acc = acc & present
+        out[:, c] = acc
+    return out
 
 
 def _kept_states(delta: np.ndarray, initial: int, occurring: np.ndarray) -> np.ndarray:
@@ -378,26 +405,9 @@ class ShiftProductArena:
         A choice is ``(q, o, c, j)``: the controlled mode ``c`` at the states of output ``o``
         and block position ``j`` (shape (n_e, C, words(R))).
         """
-        out = np.empty((U.shape[0], self.C, n_words(self.R)), np.uint64)
-        for c in range(self.C):
-            acc = None
-            present = None
-            for e in range(self.E):
-                a = c * self.E + e
-                u = self._block(U, a)
-                d = None if domain is None else self._block(domain, a)
-                if quant == "any":
-                    v = u if d is None else u & d
-                    acc = v if acc is None else acc | v
-                else:
-                    v = u if d is None else (u | ~d)
-                    acc = v if acc is None else acc & v
-                if d is not None:
-                    present = d if present is None else present | d
-            if quant == "all" and present is not None:
-                acc = acc & present
-            out[:, c] = acc
-        return out
+        block = lambda a: self._block(U, a)  # noqa: E731 (one letter's block at a time: no copy of U)
+        dom = None if domain is None else (lambda a: self._block(domain, a))
+        return combine_choices(block, dom, self.C, self.E, quant, (U.shape[0], n_words(self.R)))
 
     def state_pre(self, V: np.ndarray, *, quant: str, domain: np.ndarray | None = None) -> np.ndarray:
         """States with ``any``/``all`` of their present choices in ``V`` (choices as from :meth:`choice_pre`)."""
