@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from shiftsynth.solvers.bits import bit_range, pack, spread, unpack, valid_mask
-from shiftsynth.solvers.product import combine_choices
+from shiftsynth.solvers.product import combine_choices, reduce_choices
 
 __all__ = [
     "choice_chunk",
@@ -144,17 +144,7 @@ def state_chunk(V_c: np.ndarray, *rest: np.ndarray, quant: str, S2: int, L: int,
     """
     D_c = rest[0] if has_domain else None
     omask_c = rest[-1]
-    V = V_c[:, :, 0, :]
-    D = None if D_c is None else D_c[:, :, 0, :]
-    if quant == "any":
-        W = V if D is None else V & D
-        acc = np.bitwise_or.reduce(W, axis=1)
-    else:
-        W = V if D is None else V | ~D
-        acc = np.bitwise_and.reduce(W, axis=1)
-        if D is not None:
-            acc &= np.bitwise_or.reduce(D, axis=1)
-    acc &= valid_mask(S2)
+    acc = reduce_choices(V_c[:, :, 0, :], None if D_c is None else D_c[:, :, 0, :], quant, S2)
     return _collapse(spread(acc, S2, L), omask_c)[:, None, :]
 
 

@@ -48,7 +48,16 @@ from shiftsynth.core.abstraction import Abstraction
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers.bits import bit_range, n_words, pack, spread, unpack, valid_mask
 
-__all__ = ["ShiftProductArena", "combine_choices", "digit_reversal", "mode_letters", "output_letters", "reverse_digits", "trace_letters"]
+__all__ = [
+    "ShiftProductArena",
+    "combine_choices",
+    "digit_reversal",
+    "mode_letters",
+    "output_letters",
+    "reduce_choices",
+    "reverse_digits",
+    "trace_letters",
+]
 
 
 def _project(labels: np.ndarray, ab: Abstraction, prop_names: Sequence[str], kinds: set) -> np.ndarray:
@@ -174,6 +183,23 @@ def combine_choices(block: Callable, domain: Callable | None, C: int, E: int, qu
             acc = acc & present
         out[:, c] = acc
     return out
+
+
+def reduce_choices(V: np.ndarray, domain: np.ndarray | None, quant: str, n: int) -> np.ndarray:
+    """Per block position: ``any``/``all`` of the present controlled modes' choices (axis 1) in ``V``; ``n`` bits.
+
+    Shared by :meth:`ShiftProductArena.state_pre` and the Dask arena's chunk kernel.
+    """
+    if quant == "any":
+        W = V if domain is None else V & domain
+        acc = np.bitwise_or.reduce(W, axis=1)
+    else:
+        W = V if domain is None else V | ~domain
+        acc = np.bitwise_and.reduce(W, axis=1)
+        if domain is not None:
+            acc &= np.bitwise_or.reduce(domain, axis=1)
+    acc &= valid_mask(n)
+    return acc
 
 
 def _kept_states(delta: np.ndarray, initial: int, occurring: np.ndarray) -> np.ndarray:
@@ -411,16 +437,7 @@ class ShiftProductArena:
 
     def state_pre(self, V: np.ndarray, *, quant: str, domain: np.ndarray | None = None) -> np.ndarray:
         """States with ``any``/``all`` of their present choices in ``V`` (choices as from :meth:`choice_pre`)."""
-        if quant == "any":
-            W = V if domain is None else V & domain
-            acc = np.bitwise_or.reduce(W, axis=1)
-        else:
-            W = V if domain is None else V | ~domain
-            acc = np.bitwise_and.reduce(W, axis=1)
-            if domain is not None:
-                acc &= np.bitwise_or.reduce(domain, axis=1)
-        acc &= valid_mask(self.R)
-        return self.collapse(spread(acc, self.R, self.L))
+        return self.collapse(spread(reduce_choices(V, domain, quant, self.R), self.R, self.L))
 
     def choice_domain(self, GE: np.ndarray) -> np.ndarray:
         """Choices with at least one present edge."""
