@@ -128,10 +128,20 @@ class DaskShiftProductArena:
         chunks = (*((r,) for r in rows), (1,) * n, (width,))
         return self._da.Array(graph, name, chunks=chunks, dtype=dtype)
 
+    def _scattered(self, op: str, A: np.ndarray):
+        """``A`` (shape (rows, n_chunks, width)) sent to the workers chunk by chunk (not inside a task graph)."""
+        from dask.highlevelgraph import HighLevelGraph
+
+        name = f"{op}-{uuid.uuid4().hex}"
+        futures = self.client.scatter([np.ascontiguousarray(A[:, c : c + 1]) for c in range(A.shape[1])])
+        dsk: dict = {(name, 0, c, 0): f for c, f in enumerate(futures)}
+        chunks = ((A.shape[0],), (1,) * A.shape[1], (A.shape[2],))
+        return self._da.Array(HighLevelGraph.from_collections(name, dsk, dependencies=[]), name, chunks=chunks, dtype=A.dtype)
+
     def _output_masks(self):
         """Per chunk, the states of each output valuation and the targets with a source of each (on the workers)."""
         o_y = self.local.to_little(self.local.output_index().astype(np.uint8 if self.n_o <= 256 else np.uint16))
-        o = self.client.persist(self._da.from_array(o_y.reshape(1, self.n_c, self.S), chunks=(1, 1, self.S)))
+        o = self._scattered("outputs", o_y.reshape(1, self.n_c, self.S))
         om = self._collection("omask", (self.n_o,), lambda c: (partial(K.output_mask_chunk, n_o=self.n_o), _key(o, c)), [o])
 
         def sources(c):
@@ -299,5 +309,4 @@ class DaskShiftProductArena:
     def from_local(self, P: np.ndarray):
         """A set in the packed layout of :class:`ShiftProductArena` as a chunked collection on the workers."""
         B = unpack(np.asarray(P), self.n_x).reshape(-1, self.n_c, self.S)
-        chunked = pack(B.reshape(-1, self.S)).reshape(B.shape[0], self.n_c, self.w)
-        return self.keep(self._da.from_array(chunked, chunks=(B.shape[0], 1, self.w)))
+        return self._scattered("set", pack(B.reshape(-1, self.S)).reshape(B.shape[0], self.n_c, self.w))
