@@ -385,6 +385,12 @@ def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Ri
     q_zero = [not np.any(wn.q[l]) for l in range(L)]
     # without a linear noise term 2 q^T h + r is r at every state (the same float: 2 (+-0) + r); g needs no + q
     lin_const = [2 * np.float64(0.0) + wn.r[l] for l in range(L)]
+    # per letter, once: M_l = Ad^T P Ad and G_l = P^-1/2 M_l, so g = M_l d + q and delta^T P delta = d^T M_l d
+    # need two products with the deviations d per chunk instead of four
+    M = [affine.Ad[l].T @ P @ affine.Ad[l] for l in range(L)]
+    M = [(m + m.T) / 2 for m in M]
+    G = [Rinv @ m for m in M]
+    Rq = [Rinv @ wn.q[l] for l in range(L)]
     best = [-1.0, -1, -1, 0.0, 0.0]
     for start, Y, D in chunks:
         shared_D = q_shared and len(D) == 1
@@ -397,17 +403,18 @@ def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Ri
             WW = np.sum(W * W, axis=0)
         for l in range(L):
             Ad = affine.Ad[l]
-            delta = D @ Ad.T  # (1, n) for a shared Ad, else (M, n)
-            Pd = delta @ P
             lin_q = lin_const[l] if q_zero[l] else 2 * (wn.q[l] @ Yt) + wn.r[l]
+            if shared_D or not wn.Q_zero[l]:
+                delta = D @ Ad.T  # (1, n) for a shared Ad, else (M, n)
+                Pd = delta @ P
             if shared_D:
                 c = Rinv @ (Pd[0] @ Ad + wn.q[l])
                 b2 = WW + 2 * (c @ W) + c @ c
                 k = float(Pd[0] @ delta[0]) + hQh + lin_q
-            elif wn.Q_zero[l]:  # no state-dependent noise: g = Ad^T P delta + q, k without the h^T Q h term
-                gR = Rinv @ (Pd @ Ad if q_zero[l] else Pd @ Ad + wn.q[l]).T
-                b2 = np.sum(gR * gR, axis=0)
-                k = np.sum(Pd * delta, axis=1) + lin_q
+            elif wn.Q_zero[l]:  # no state-dependent noise: g = M_l d + q, k without the h^T Q h term
+                gR = D @ G[l].T if q_zero[l] else D @ G[l].T + Rq[l]  # rows P^-1/2 g
+                b2 = np.einsum("ij,ij->i", gR, gR)
+                k = np.einsum("ij,ij->i", D @ M[l], D) + lin_q
             else:
                 Ql = wn.Q[l]
                 YQl = Ql @ Yt
