@@ -110,6 +110,9 @@ def test_pipeline_identical(client, kind):
     assert remote.solution.info["backend"] == {"name": "dask", "chunks": 3 ** (N - 8), "chunk_states": 3**8}
     assert np.array_equal(remote.solution.initial_win, local.solution.initial_win)
     assert remote.solution.info["winning_states"] == local.solution.info["winning_states"] > 0
+    st = remote.solution.strategy
+    assert isinstance(st.win, np.memmap) and (st.layers is None or isinstance(st.layers, np.memmap))  # streamed to scratch files
+    assert not st.win.flags.writeable
     for name, a in _strategy_arrays(local).items():
         b = _strategy_arrays(remote)[name]
         assert (a is None and b is None) or np.array_equal(a, b), name

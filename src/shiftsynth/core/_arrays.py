@@ -8,7 +8,7 @@ __all__ = ["freeze_fields", "frozen_array"]
 
 
 def frozen_array(value, dtype=None) -> np.ndarray:
-    """Return a read-only copy of ``value`` as an ndarray.
+    """Return a read-only copy of ``value`` as an ndarray (a memory-mapped array is made read-only, not copied).
 
     Parameters
     ----------
@@ -28,6 +28,9 @@ def frozen_array(value, dtype=None) -> np.ndarray:
     >>> a.flags.writeable
     False
     """
+    if isinstance(value, np.memmap) and (dtype is None or value.dtype == np.dtype(dtype)):
+        value.setflags(write=False)  # a memory-mapped scratch file handed over: read-only from now on, not copied
+        return value
     arr = np.array(value, dtype=dtype, copy=True)
     arr.setflags(write=False)
     return arr

@@ -23,7 +23,7 @@ from functools import cache
 
 import numpy as np
 
-__all__ = ["bit_range", "n_words", "pack", "spread", "unpack", "valid_mask"]
+__all__ = ["bit_range", "n_words", "pack", "place", "spread", "unpack", "valid_mask"]
 
 
 def n_words(n: int) -> int:
@@ -71,6 +71,31 @@ def bit_range(P: np.ndarray, start: int, length: int) -> np.ndarray:
     if r:
         out[:, -1] &= np.uint64((1 << r) - 1)
     return out
+
+
+def place(out: np.ndarray, P: np.ndarray, start: int, length: int) -> None:
+    """OR the ``length``-bit rows ``P`` into the rows ``out`` at bit ``start`` (the inverse of :func:`bit_range`).
+
+    ``P`` must have no bits set beyond ``length`` (as every packed row here). Ranges placed
+    into a zeroed ``out`` may share boundary words and come in any order.
+
+    Examples
+    --------
+    >>> out = np.zeros((1, 1), np.uint64)
+    >>> place(out, pack(np.array([[1, 1, 0, 1]], bool)), 3, 4)
+    >>> unpack(out, 8).astype(int).tolist()
+    [[0, 0, 0, 1, 1, 0, 1, 0]]
+    """
+    w0, s = divmod(start, 64)
+    nw = n_words(length)
+    end = min(w0 + nw, out.shape[1])
+    if s == 0:
+        out[:, w0:end] |= P[:, : end - w0]
+        return
+    out[:, w0:end] |= P[:, : end - w0] << np.uint64(s)
+    carry_end = min(w0 + nw + 1, out.shape[1])
+    if carry_end > w0 + 1:
+        out[:, w0 + 1 : carry_end] |= P[:, : carry_end - w0 - 1] >> np.uint64(64 - s)
 
 
 @cache

@@ -17,6 +17,7 @@ Results agree bit for bit with :class:`~shiftsynth.solvers.product.ShiftProductA
 
 from __future__ import annotations
 
+import tempfile
 import uuid
 from functools import partial
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers import dask_chunks as K
-from shiftsynth.solvers.bits import n_words, pack, unpack, valid_mask
+from shiftsynth.solvers.bits import n_words, pack, place, unpack, valid_mask
 from shiftsynth.solvers.product import ShiftProductArena
 
 __all__ = ["DEFAULT_CHUNK_STATES", "MIN_CHUNK_STATES", "DaskShiftProductArena", "chunk_exponent"]
@@ -302,9 +303,27 @@ class DaskShiftProductArena:
         """Boolean array over ``(q, x)`` (big-endian shift index) of a chunked set, on the client."""
         return self.local.to_big(self._little_bool(Z))
 
-    def to_local(self, Z) -> np.ndarray:
-        """The set in the packed layout of :class:`ShiftProductArena` (rows of ``n_words(n_x)`` words), on the client."""
-        return pack(self._little_bool(Z))
+    def to_local(self, Z, out: np.ndarray | None = None) -> np.ndarray:
+        """The set in the packed layout of :class:`ShiftProductArena` (rows of ``n_words(n_x)`` words), on the client.
+
+        Chunks are fetched one at a time and placed at their bit offsets, so the client
+        holds one chunk beside ``out``; ``out`` (zeros, e.g. a :meth:`scratch` file) is
+        filled and returned.
+        """
+        from distributed import as_completed, futures_of
+
+        Z = self.keep(Z)
+        out = np.zeros((Z.shape[0], n_words(self.n_x)), np.uint64) if out is None else out
+        chunk_of = {f: f.key[-2] for f in futures_of(Z)}  # the chunk axis is the key's second-to-last index
+        for future in as_completed(list(chunk_of)):
+            place(out, future.result()[:, 0, :], chunk_of[future] * self.S, self.S)
+        return out
+
+    @staticmethod
+    def scratch(shape: tuple) -> np.ndarray:
+        """Zeroed uint64 words in an anonymous temporary file (memory-mapped: the client's memory holds only the pages in use)."""
+        with tempfile.TemporaryFile(prefix="shiftsynth-") as fh:  # the mapping outlives the (already unlinked) file
+            return np.memmap(fh, dtype=np.uint64, mode="w+", shape=shape)
 
     def from_local(self, P: np.ndarray):
         """A set in the packed layout of :class:`ShiftProductArena` as a chunked collection on the workers."""

@@ -15,6 +15,7 @@ from shiftsynth.core.solution import Preference, Solution, Status
 from shiftsynth.core.strategy import Strategy
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers._base import Arena, ArenaSet
+from shiftsynth.solvers.bits import n_words
 from shiftsynth.solvers.fixpoints import co_buchi, generalized_buchi, safety
 from shiftsynth.solvers.prefer import preference_values
 from shiftsynth.solvers.product import ShiftProductArena
@@ -42,12 +43,16 @@ class ProductSolution:
     moves : ndarray of int16 or None
         Parity games: the move of every state.
     iterations : dict
+    stacked : ndarray, optional
+        The layers already stacked as the strategy keeps them (the Dask backend's
+        memory-mapped copy); None: :func:`_strategy` stacks ``layers``.
     """
 
     win: ArenaSet
     layers: list
     moves: np.ndarray | None
     iterations: dict
+    stacked: np.ndarray | None = None
 
 
 def solve_product(arena: Arena, aut: DeterministicAutomaton) -> ProductSolution:
@@ -68,11 +73,12 @@ def solve_product(arena: Arena, aut: DeterministicAutomaton) -> ProductSolution:
     raise UnsupportedError(f"no solver for acceptance kind {kind!r}")
 
 
-def _strategy(arena, aut, kind, win_p, layers, moves, weight=None, value=None, patience=0) -> Strategy:
+def _strategy(arena, aut, kind, win_p, layers, moves, weight=None, value=None, patience=0, stacked=None) -> Strategy:
     succ = np.where(arena.delta_kept < 0, 0, arena.delta_kept)
     marks = np.asarray(aut.marks)[arena.q_index]
     sk = {"safety": "safety", "buchi": "buchi", "generalized-buchi": "buchi"}.get(kind, kind)
-    stacked = arena.stack_layers(layers) if layers and all(layers) else None
+    if stacked is None:
+        stacked = arena.stack_layers(layers) if layers and all(layers) else None
     moves_y = None if moves is None else arena.to_little(moves)
     return Strategy(
         kind=sk,
@@ -123,9 +129,24 @@ class Solved:
 
 
 def _gathered(remote, res: ProductSolution) -> ProductSolution:
-    """A solution on a distributed arena in the in-process packed layout (bit-identical sets)."""
-    layers = [[remote.to_local(Y) for Y in lay] for lay in res.layers]
-    return ProductSolution(win=remote.to_local(res.win), layers=layers, moves=res.moves, iterations=res.iterations)
+    """A solution on a distributed arena in the in-process packed layout (bit-identical sets).
+
+    The winning region and the stacked layers (as :meth:`ShiftProductArena.stack_layers`
+    pads them) are streamed chunk by chunk into memory-mapped scratch files, so the client
+    holds one chunk at a time and the strategy reads them from there.
+    """
+    win = remote.to_local(res.win, out=remote.scratch((remote.n_q, n_words(remote.n_x))))
+    if not (res.layers and all(res.layers)):
+        layers = [[remote.to_local(Y) for Y in lay] for lay in res.layers]
+        return ProductSolution(win=win, layers=layers, moves=res.moves, iterations=res.iterations)
+    m = max(len(lay) for lay in res.layers)
+    stacked = remote.scratch((len(res.layers), m, remote.n_q, n_words(remote.n_x)))
+    for j, lay in enumerate(res.layers):
+        for i, Y in enumerate(lay):
+            remote.to_local(Y, out=stacked[j, i])
+        stacked[j, len(lay) :] = stacked[j, len(lay) - 1]
+    layers = [[stacked[j, i] for i in range(len(lay))] for j, lay in enumerate(res.layers)]
+    return ProductSolution(win=win, layers=layers, moves=res.moves, iterations=res.iterations, stacked=stacked)
 
 
 def solve_only(ab: Abstraction, aut: DeterministicAutomaton, *, arena_factory: Callable | None = None) -> Solved:
@@ -211,7 +232,7 @@ def synthesize(
         else:
             start = initial_win.copy()
         value, bound, best_h = preference_values(arena, win_p, weight, horizon=horizon, start_x=start)
-    strategy = _strategy(arena, aut, aut.kind, win_p, layers, moves, weight, value, 0)
+    strategy = _strategy(arena, aut, aut.kind, win_p, layers, moves, weight, value, 0, stacked=sv.result.stacked)
     preference = schedule = None
     if prefer is not None:
         strategy, preference, schedule = _best_patience(arena, aut, strategy, weight, bound, best_h, initial_state, initial_win, prefer_name)
