@@ -191,3 +191,40 @@ def test_labels_on_workers_bit_identical(client, monkeypatch, tmp_path, spec, N,
     assert np.array_equal(remote.abstraction.state_labels, local.abstraction.state_labels)
     assert remote.abstraction.info["labels"] == local.abstraction.info["labels"]
     assert len(np.unique(local.abstraction.state_labels)) > 1  # the labels say something
+
+
+@pytest.mark.parametrize(("kind", "L", "N", "k", "seed"), [("generalized-buchi", 3, 9, 6, 1), ("buchi", 2, 12, 8, 2), ("safety", 3, 8, 5, 3)])
+def test_preference_values_on_workers_identical(client, kind, L, N, k, seed):
+    """The preferred-input value iteration on chunks: the same values, bound and best horizon, from all or some states."""
+    from shiftsynth.solvers.dask_prefer import dask_preference_values
+    from shiftsynth.solvers.prefer import preference_values
+
+    rng = np.random.default_rng(seed)
+    ab = _abstraction(rng, L, N)
+    aut = _automaton(rng, kind)
+    local = ShiftProductArena(ab, aut)
+    remote = DaskShiftProductArena(local, client, chunk_states=L**k)
+    W_l, W_r = solve_product(local, aut).win, solve_product(remote, aut).win
+    weight = rng.random(L) < 0.5
+    if not local.count(W_l):
+        pytest.skip("empty winning region")
+    for start in (None, rng.random(local.n_x) < 0.01):
+        want = preference_values(local, W_l, weight, horizon=24, start_x=start)
+        got = dask_preference_values(remote, W_r, weight, horizon=24, start_x=start)
+        assert got is not None
+        assert np.array_equal(got[0], want[0]) and got[1:] == want[1:]
+
+
+def test_pipeline_preference_runs_on_workers(client, monkeypatch):
+    """With prefer, the pipeline's value iteration runs on the workers (not the in-process fallback), with the same result."""
+    import shiftsynth.solvers.synthesis as synthesis
+
+    used = []
+    real = synthesis.dask_preference_values
+    monkeypatch.setattr(synthesis, "dask_preference_values", lambda *a, **k: used.append(1) or real(*a, **k))
+    local = shiftsynth.synthesize(TRAFFIC, N=10)
+    remote = shiftsynth.synthesize(TRAFFIC, N=10, backend="dask", scheduler=client.scheduler.address, chunk_states=3**6)
+    assert used == [1]
+    assert remote.solution.preference == local.solution.preference
+    assert np.array_equal(remote.solution.strategy.value, local.solution.strategy.value)
+    assert remote.solution.schedule.text() == local.solution.schedule.text()

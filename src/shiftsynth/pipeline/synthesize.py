@@ -220,13 +220,13 @@ def synthesize(
         logger.info("plan: product of %d automaton states x %s abstract states (implicit arena)", aut.n_states, f"{ab.abstraction.n_states:,}")
         with meter.stage("solve"):
             first = solve_only(ab.abstraction, aut, arena_factory=None if backend is None else backend.arena)
-    progress.stage("relate x0 to an abstract state")
-    with meter.stage("refine initial state"):
-        initial = choose_initial(cert, first.initial_win, ab.abstraction)
-    mask, name = prefer_mask(spec)
-    progress.stage("strategy, schedule and preferred input")
-    with meter.stage("strategy and schedule"):
-        sol = _solve_and_extract(ab.abstraction, aut, prefer=mask, prefer_name=name, initial_state=initial.start, solved=first)
+        progress.stage("relate x0 to an abstract state")
+        with meter.stage("refine initial state"):
+            initial = choose_initial(cert, first.initial_win, ab.abstraction)
+        mask, name = prefer_mask(spec)
+        progress.stage("strategy, schedule and preferred input")
+        with meter.stage("strategy and schedule"):  # the preference values too run on the backend's workers
+            sol = _solve_and_extract(ab.abstraction, aut, prefer=mask, prefer_name=name, initial_state=initial.start, solved=first)
     return Synthesized(abstracted=ab, automaton=aut, formula=text, solution=sol, initial=initial, stages=meter.to_json())
 
 

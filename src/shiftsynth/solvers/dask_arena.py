@@ -174,7 +174,7 @@ class DaskShiftProductArena:
         from dask.delayed import Delayed
         from dask.highlevelgraph import HighLevelGraph
 
-        name = f"{per_chunk.__name__}-{uuid.uuid4().hex}"
+        name = f"{getattr(per_chunk, '__name__', 'reduce')}-{uuid.uuid4().hex}"
         dsk: dict = {(name, c): (per_chunk, *[_key(Z, c) for Z in sets]) for c in range(self.n_c)}
         dsk[name] = (combine, [(name, c) for c in range(self.n_c)])
         graph = HighLevelGraph.from_collections(name, dsk, dependencies=list(sets))

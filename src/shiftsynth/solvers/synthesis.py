@@ -6,6 +6,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -16,6 +17,7 @@ from shiftsynth.core.strategy import Strategy
 from shiftsynth.errors import UnsupportedError
 from shiftsynth.solvers._base import Arena, ArenaSet
 from shiftsynth.solvers.bits import n_words
+from shiftsynth.solvers.dask_prefer import dask_preference_values
 from shiftsynth.solvers.fixpoints import co_buchi, generalized_buchi, safety
 from shiftsynth.solvers.prefer import preference_values
 from shiftsynth.solvers.product import ShiftProductArena
@@ -114,6 +116,9 @@ class Solved:
         Shift states winning with the automaton's initial state.
     info : dict
         Sizes, iterations and timings (JSON-ready).
+    remote, remote_win : optional
+        The Dask arena and its chunked winning region (the Dask backend; the preference
+        values are computed there while its cluster is open).
     """
 
     arena: ShiftProductArena
@@ -121,6 +126,8 @@ class Solved:
     result: ProductSolution
     initial_win: np.ndarray
     info: dict
+    remote: Any = None
+    remote_win: Any = None
 
     @property
     def win_p(self) -> ArenaSet:
@@ -165,7 +172,8 @@ def solve_only(ab: Abstraction, aut: DeterministicAutomaton, *, arena_factory: C
     arena = ShiftProductArena(ab, aut)
     remote = None if arena_factory is None else arena_factory(arena)
     t_arena = time.perf_counter() - t0
-    res = solve_product(arena, aut) if remote is None else _gathered(remote, solve_product(remote, aut))
+    remote_res = None if remote is None else solve_product(remote, aut)
+    res = solve_product(arena, aut) if remote_res is None else _gathered(remote, remote_res)
     t_solve = time.perf_counter() - t0 - t_arena
     initial_win = arena.to_bool(res.win[arena.initial_q : arena.initial_q + 1])[0]
     info = {
@@ -179,7 +187,8 @@ def solve_only(ab: Abstraction, aut: DeterministicAutomaton, *, arena_factory: C
     }
     if remote is not None:
         info["backend"] = {"name": "dask", "chunks": remote.n_c, "chunk_states": remote.S}
-    return Solved(arena=arena, aut=aut, result=res, initial_win=initial_win, info=info)
+    remote_win = None if remote_res is None else remote_res.win
+    return Solved(arena=arena, aut=aut, result=res, initial_win=initial_win, info=info, remote=remote, remote_win=remote_win)
 
 
 def synthesize(
@@ -231,7 +240,8 @@ def synthesize(
             start[initial_state] = True
         else:
             start = initial_win.copy()
-        value, bound, best_h = preference_values(arena, win_p, weight, horizon=horizon, start_x=start)
+        found = None if sv.remote is None else dask_preference_values(sv.remote, sv.remote_win, weight, horizon=horizon, start_x=start)
+        value, bound, best_h = found if found is not None else preference_values(arena, win_p, weight, horizon=horizon, start_x=start)
     strategy = _strategy(arena, aut, aut.kind, win_p, layers, moves, weight, value, 0, stacked=sv.result.stacked)
     preference = schedule = None
     if prefer is not None:
