@@ -83,16 +83,18 @@ def _table(rows: list[dict]) -> None:
 def _dask_table(local: list[dict], remote: list[dict]) -> None:
     """The Dask runs beside the local ones: whole process, the solve stage, their ratios, and the same answer."""
     print()
-    print("| N | chunks | Dask wall | local wall | ratio | cluster start | Dask solve | local solve | ratio | same winning states |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    head = "| N | chunks | Dask wall | local wall | ratio | cluster start | Dask solve | local solve | ratio | Dask strategy | local strategy |"
+    print(head + " same answer |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for a, b in zip(local, remote, strict=True):
         sa, sb = a["doc"]["stages"]["solve"]["seconds"], b["doc"]["stages"]["solve"]["seconds"]
         start = b["doc"]["stages"].get("start backend", {}).get("seconds", float("nan"))
-        same = all(a["doc"][k] == b["doc"][k] for k in ("winning_states", "initial_winning_states", "status"))
+        ta, tb = (d["doc"]["stages"]["strategy and schedule"]["seconds"] for d in (a, b))
+        same = all(a["doc"][k] == b["doc"][k] for k in ("winning_states", "initial_winning_states", "status", "schedule", "preference"))
         chunks = b["doc"].get("backend", {}).get("chunks", "-")
         print(
             f"| {a['N']} | {chunks} | {b['wall']:.1f} s | {a['wall']:.1f} s | {b['wall'] / a['wall']:.2f}x | {start:.2f} s "
-            f"| {sb:.2f} s | {sa:.2f} s | {sb / sa:.2f}x | {'yes' if same else 'NO'} |"
+            f"| {sb:.2f} s | {sa:.2f} s | {sb / sa:.2f}x | {tb:.2f} s | {ta:.2f} s | {'yes' if same else 'NO'} |"
         )
 
 

@@ -25,7 +25,10 @@ from shiftsynth.solvers.prefer import _K, _window_maxima
 if TYPE_CHECKING:
     from shiftsynth.solvers.dask_arena import DaskShiftProductArena
 
-__all__ = ["dask_preference_values"]
+__all__ = ["REACH_STEPS", "dask_preference_values"]
+
+#: forward steps of the reachability between two tests of its fixpoint
+REACH_STEPS = 4
 
 
 # -- chunk kernels (pure functions of chunks) -------------------------------------------------
@@ -55,23 +58,31 @@ def _and(a, b):
 def _forward_chunk(*args, a: int, L: int):
     """Targets of the chunk (newest input ``a``) reached in one allowed step from the ``L`` chunks of their sources."""
     reach, allowed = args[:L], args[L:]
-    src = np.concatenate([r[0, 0] & al[a, 0] for r, al in zip(reach, allowed, strict=True)])
-    return np.any(src.reshape(-1, L), axis=1)[None, None, :]
+    X = np.concatenate([r[0, 0] & al[a, 0] for r, al in zip(reach, allowed, strict=True)]).reshape(-1, L)
+    out = X[:, 0].copy()
+    for d in range(1, L):  # OR of the column views: faster than a reduction over a short axis (prefer._reach_dense)
+        out |= X[:, d]
+    return out[None, None, :]
 
 
 def _start_values(in_w):
     return np.where(in_w, np.int8(0), np.int8(-128))
 
 
-def _step_chunk(allowed_c, *pieces, w: np.ndarray, S2: int, L: int):
+def _caps_chunk(allowed_c, *, S2: int, L: int):
+    """``int8`` caps (127 allowed, -128 not) of the chunk, row ``a L + d`` for the states ``j L + d`` (as ``prefer._caps``)."""
+    caps = np.where(allowed_c[:, 0].reshape(L, S2, L), np.int8(127), np.int8(-128))  # (a, j, d)
+    return np.ascontiguousarray(caps.transpose(0, 2, 1)).reshape(L * L, 1, S2)
+
+
+def _step_chunk(caps_c, *pieces, w: np.ndarray, S2: int, L: int):
     """``V_h(j L + d) = max`` over allowed ``a`` of ``w[a] + V_(h-1)(a R + j)`` for the chunk (as ``prefer._step``)."""
     cols = np.full((L, S2), np.int8(-128))
     tmp = np.empty(S2, np.int8)
     for a, piece in enumerate(pieces):
         M = piece[0, 0] + w[a]
-        caps = np.where(allowed_c[a, 0].reshape(S2, L), np.int8(127), np.int8(-128))
         for d in range(L):
-            np.minimum(M, caps[:, d], out=tmp)
+            np.minimum(M, caps_c[a * L + d, 0], out=tmp)
             np.maximum(cols[d], tmp, out=cols[d])
     return cols.T.reshape(-1)[None, None, :].copy()
 
@@ -124,19 +135,22 @@ def _reach(remote, start, allowed):
     from shiftsynth.solvers.dask_arena import _key
 
     L, pb = remote.L, remote.per_block
-    S = start
-    while True:
 
-        def task(t, S=S):
+    def forward(S):
+        def task(t):
             a = t // pb
             src = [(t - a * pb) * L + r for r in range(L)]
             return (partial(_forward_chunk, a=a, L=L), *[_key(S, s) for s in src], *[_key(allowed, s) for s in src])
 
-        nxt = remote._collection("forward", (1,), task, [S, allowed], dtype=bool, width=remote.S)
-        Sn = remote.keep(S | nxt)
-        if remote.equal(Sn, S):
+        return remote.keep(S | remote._collection("forward", (1,), task, [S, allowed], dtype=bool, width=remote.S))
+
+    S = start
+    while True:  # the fixpoint is monotone: test it every REACH_STEPS steps (one round trip), the steps run ahead
+        prev = S
+        for _ in range(REACH_STEPS):
+            S = forward(S)
+        if remote.equal(S, prev):
             return S
-        S = Sn
 
 
 def _iterate(remote, in_w, reach, allowed, w: np.ndarray, horizon: int):
@@ -145,6 +159,7 @@ def _iterate(remote, in_w, reach, allowed, w: np.ndarray, horizon: int):
 
     L = remote.L
     V = _per_chunk(remote, "values", _start_values, [in_w], dtype=np.int8)
+    caps = _per_chunk(remote, "caps", partial(_caps_chunk, S2=remote.S2, L=L), [allowed], rows=L * L, dtype=np.int8, width=remote.S2)
     step = partial(_step_chunk, w=w, S2=remote.S2, L=L)
     pieces = [partial(_value_piece, r=r, S2=remote.S2) for r in range(L)]
     bound, best_h, stable = np.inf, 0, 0
@@ -159,8 +174,8 @@ def _iterate(remote, in_w, reach, allowed, w: np.ndarray, horizon: int):
             remote._collection(
                 "values",
                 (1,),
-                lambda c, Vp=Vp: (step, _key(allowed, c), *[_key(Vp, s) for s in remote._sources(c)]),
-                [allowed, Vp],
+                lambda c, Vp=Vp: (step, _key(caps, c), *[_key(Vp, s) for s in remote._sources(c)]),
+                [caps, Vp],
                 dtype=np.int8,
                 width=remote.S,
             )
