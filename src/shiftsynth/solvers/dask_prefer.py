@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from shiftsynth.solvers.bits import spread, unpack
-from shiftsynth.solvers.prefer import _K, _window_maxima
+from shiftsynth.solvers.prefer import _K, _window_maxima, bound_step
 
 if TYPE_CHECKING:
     from shiftsynth.solvers.dask_arena import DaskShiftProductArena
@@ -183,15 +183,9 @@ def _iterate(remote, in_w, reach, allowed, w: np.ndarray, horizon: int):
         plane = _per_chunk(remote, "plane", _plane_chunk, [Vn, V, reach], dtype=np.uint8, width=-(-remote.S // 8))
         planes = [plane, *planes[: _K - 1]]
         best, maxima = remote._reduce(partial(_step_stats, kmax=min(h - 1, _K)), _merge_stats, Vn, reach, *planes)
-        b = float(best) / h
-        for k, inc in enumerate(maxima, start=1):
-            b = min(b, float(inc) / k)
         V = Vn
-        if b < bound - 1e-12:
-            bound, best_h, stable = b, h, 0
-        else:
-            stable += 1
-        if bound <= 0 or stable >= _K:
+        bound, best_h, stable, done = bound_step(h, best, maxima, bound, best_h, stable)
+        if done:
             break
     return V, bound, best_h
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from shiftsynth.solvers.bits import unpack
 
-__all__ = ["preference_values"]
+__all__ = ["bound_step", "preference_values"]
 
 _LOW = np.int16(-30000)
 _K = 12  # increments over up to this many steps
@@ -149,18 +149,28 @@ def _iterate(arena, inW, reach, allowed, w, horizon: int) -> tuple[np.ndarray, f
     planes: list[np.ndarray] = []  # packed V_t - V_(t-1) on reach, newest first (at most _K)
     for h in range(1, horizon + 1):
         Vn = _step(V, caps, w, R, L)
-        b = float(np.minimum(Vn, reach_cap).max()) / h  # the block bound max V_h / h over reach
         planes = [np.packbits((Vn != V) & reach, bitorder="little"), *planes[: _K - 1]]
-        for k, inc in enumerate(_window_maxima(planes, min(h - 1, _K)), start=1):
-            b = min(b, float(inc) / k)
+        best = int(np.minimum(Vn, reach_cap).max())  # the block bound max V_h / h over reach
         V = Vn
-        if b < bound - 1e-12:
-            bound, best_h, stable = b, h, 0
-        else:
-            stable += 1
-        if bound <= 0 or stable >= _K:
+        bound, best_h, stable, done = bound_step(h, best, _window_maxima(planes, min(h - 1, _K)), bound, best_h, stable)
+        if done:
             break
     return V, bound, best_h
+
+
+def bound_step(h: int, best: int, maxima: list[int], bound: float, best_h: int, stable: int) -> tuple[float, int, int, bool]:
+    """One step of the block bound: ``min(max V_h / h, min_k inc_k / k)``; returns ``(bound, best_h, stable, done)``.
+
+    Shared by the in-process iteration and the Dask one (:mod:`shiftsynth.solvers.dask_prefer`).
+    """
+    b = float(best) / h
+    for k, inc in enumerate(maxima, start=1):
+        b = min(b, float(inc) / k)
+    if b < bound - 1e-12:
+        bound, best_h, stable = b, h, 0
+    else:
+        stable += 1
+    return bound, best_h, stable, bound <= 0 or stable >= _K
 
 
 def _window_maxima(planes: list[np.ndarray], kmax: int) -> list[int]:
