@@ -10,9 +10,9 @@ the same equations, not a transcription of them.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 
 from shiftsynth.core.spec import Diffusion, Inputs, LinearDrift, NonlinearDrift, SwitchedDrift, System
+from shiftsynth.dynamics.dense import expm
 from shiftsynth.errors import UnsupportedError
 
 __all__ = [
@@ -94,7 +94,7 @@ def affine_flow(A: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.
     Z = np.zeros((n + 1, n + 1))
     Z[:n, :n] = A
     Z[:n, n] = b
-    Phi = sla.expm(Z * h)
+    Phi = expm(Z * h)
     return Phi[:n, :n], Phi[:n, n]
 
 
@@ -123,7 +123,7 @@ def ou_covariance(A: np.ndarray, Sigma: np.ndarray, h: float) -> np.ndarray:
     Z[:n, :n] = -A
     Z[:n, n:] = Sigma @ Sigma.T
     Z[n:, n:] = A.T
-    Phi = sla.expm(Z * h)
+    Phi = expm(Z * h)
     F = Phi[n:, n:].T
     Q = F @ Phi[:n, n:]
     return 0.5 * (Q + Q.T)
@@ -193,7 +193,7 @@ def moment_step(A: np.ndarray, b: np.ndarray, diffusion: Diffusion, h: float, *,
         (row-major ``vec``).
     """
     if not discrete:
-        return sla.expm(moment_generator(A, b, diffusion) * h)
+        return expm(moment_generator(A, b, diffusion) * h)
     n = A.shape[0]
     n2 = n * n
     iD, iS, im, i1 = slice(0, n2), slice(n2, 2 * n2), slice(2 * n2, 2 * n2 + n), 2 * n2 + n

@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from shiftsynth.core._arrays import freeze_fields
 from shiftsynth.core.spec import Inputs, NonlinearDrift, System
+from shiftsynth.dynamics.dense import expm
 from shiftsynth.dynamics.linear import affine_flow, letter_drifts
 
 __all__ = ["AffineMaps", "affine_maps", "letter_names"]
@@ -101,7 +101,7 @@ def affine_maps(system: System, inputs: Inputs, tau: float) -> AffineMaps:
         for l in range(L):
             key = A[l].tobytes()
             if key not in ad_cache:
-                ad_cache[key] = sla.expm(A[l] * tau)
+                ad_cache[key] = expm(A[l] * tau)
             Ad[l] = ad_cache[key]
             bd[l] = affine_flow(A[l], b[l], tau)[1]
     shared = bool(np.all(Ad == Ad[0]))

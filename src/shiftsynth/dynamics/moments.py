@@ -22,10 +22,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-import scipy.linalg as sla
 
 from shiftsynth.core._arrays import freeze_fields
 from shiftsynth.core.spec import Diffusion
+from shiftsynth.dynamics.dense import expm
 from shiftsynth.dynamics.linear import moment_generator
 from shiftsynth.dynamics.maps import AffineMaps
 
@@ -148,7 +148,7 @@ def noise_maps(maps: AffineMaps, diffusion: Diffusion, tau: float, *, discrete: 
         return NoiseMaps(K, F, f, False)
     n2s = slice(0, n2)
     for l in range(L):
-        Phi = sla.expm(moment_generator(maps.A[l], maps.b[l], diffusion) * tau)
+        Phi = expm(moment_generator(maps.A[l], maps.b[l], diffusion) * tau)
         K[l] = Phi[n2s, n2 : 2 * n2]
         F[l] = Phi[n2s, 2 * n2 : 2 * n2 + n]
         f[l] = Phi[n2s, 2 * n2 + n]

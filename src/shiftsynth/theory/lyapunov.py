@@ -44,7 +44,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-import scipy.linalg as sla
 
 from shiftsynth.theory.stability import stability_report
 from shiftsynth.theory.sylvester import SchurLyap
@@ -234,6 +233,7 @@ def _base_solver(A: np.ndarray, method: str, discrete: bool, base_param: float, 
     """``C -> (X, info)`` solving the base (noise-folded) equation with right-hand side C."""
     n = A.shape[0]
     if method == "scipy":
+        import scipy.linalg as sla  # the reference route (0.15-0.25 s to import)
 
         def base(C):
             if discrete:

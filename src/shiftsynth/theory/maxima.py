@@ -29,9 +29,9 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 from numpy.typing import ArrayLike
 
+from shiftsynth.dynamics.dense import lower_inverse, pencil_eigvalsh
 from shiftsynth.dynamics.maps import AffineMaps
 from shiftsynth.dynamics.moments import NoiseModel, WeightedNoise, weighted_noise
 from shiftsynth.dynamics.outputs import OneStep, iter_outputs
@@ -289,7 +289,6 @@ def output_pass(
 def contraction_a(affine: AffineMaps, noise: NoiseModel, P: np.ndarray) -> float:
     """``max_l lambda_max(P^{-1} (Ad_l^T P Ad_l + Q_l))``."""
     wn = weighted_noise(noise, P)
-    n = P.shape[0]
     a, seen = 0.0, set()
     for l in range(affine.n_letters):
         key = affine.Ad[l].tobytes() + wn.Q[l].tobytes()
@@ -297,7 +296,7 @@ def contraction_a(affine: AffineMaps, noise: NoiseModel, P: np.ndarray) -> float
             continue
         seen.add(key)
         M = affine.Ad[l].T @ P @ affine.Ad[l] + wn.Q[l]
-        a = max(a, float(sla.eigh(0.5 * (M + M.T), P, eigvals_only=True, subset_by_index=[n - 1, n - 1])[-1]))
+        a = max(a, float(pencil_eigvalsh(0.5 * (M + M.T), P)[-1]))
     return a
 
 
@@ -326,7 +325,7 @@ def prepare_moment(affine: AffineMaps, noise: NoiseModel, P: np.ndarray) -> Mome
     """The horizon-independent part of :func:`exact_moment` for a weight P."""
     P = np.asarray(P, float)
     a = contraction_a(affine, noise, P)
-    Rinv = sla.solve_triangular(np.linalg.cholesky(P), np.eye(P.shape[0]), lower=True)
+    Rinv = lower_inverse(np.linalg.cholesky(P))
     return MomentPrep(a, float(spectrum(P)[0]), weighted_noise(noise, P), Rinv)
 
 

@@ -25,12 +25,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 __all__ = ["FailureReport", "StabilityReport", "balancing_scaling", "classify_failure", "eigenvalues", "format_eigenvalue", "stability_report"]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class StabilityReport:
     """Spectral verdict for one matrix.
 
@@ -47,10 +46,9 @@ class StabilityReport:
         ``-2 log(rho) / tau`` with tau = 1 (discrete; divide by tau).
     scale_spread : float
         ``max |A_ij| / min nonzero |A_ij|`` (1 for a diagonal matrix with equal entries).
-    balance_gain : float
-        ``||A||_F / ||D^-1 A D||_F`` for the power-of-two balancing scaling D; a large value
-        says the state is badly scaled and a certificate should be sought in balanced coordinates.
     message : str
+    matrix : ndarray, shape (n, n)
+        The matrix reported on (for :attr:`balance_gain`).
     """
 
     verdict: str
@@ -58,12 +56,28 @@ class StabilityReport:
     margin: float
     best_rate: float
     scale_spread: float
-    balance_gain: float
     message: str
+    matrix: np.ndarray
 
     @property
     def stable(self) -> bool:
         return self.verdict == "stable"
+
+    @property
+    def balance_gain(self) -> float:
+        """``||A||_F / ||D^-1 A D||_F`` for the power-of-two balancing scaling D.
+
+        A large value says the state is badly scaled and a certificate should be sought in
+        balanced coordinates. Computed when asked (only after a failed search): balancing needs
+        scipy.linalg, whose import costs more than a whole small ``check``.
+        """
+        A = self.matrix
+        try:
+            d = balancing_scaling(A)
+        except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - gebal does not fail on finite input
+            return 1.0
+        Ab = A / d[:, None] * d[None, :]
+        return float(np.linalg.norm(A) / max(np.linalg.norm(Ab), np.finfo(float).tiny))
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,6 +129,8 @@ def balancing_scaling(A: np.ndarray) -> np.ndarray:
     Powers of two make the similarity exact in floating point, so a certificate verified for
     the balanced matrix is a rigorous certificate for A (in the coordinates ``z = D^-1 x``).
     """
+    import scipy.linalg as sla  # 0.15-0.25 s to import: only when a failed search asks for balancing
+
     A = np.asarray(A, float)
     _, (d, _perm) = sla.matrix_balance(A, permute=False, separate=True)
     return np.asarray(d, float)
@@ -150,12 +166,6 @@ def stability_report(A: np.ndarray, discrete: bool, *, tau: float = 1.0, label: 
         best = 2.0 * margin
     nz = np.abs(A[A != 0])
     spread = float(nz.max() / nz.min()) if nz.size else 1.0
-    try:
-        d = balancing_scaling(A)
-        Ab = A / d[:, None] * d[None, :]
-        gain = float(np.linalg.norm(A) / max(np.linalg.norm(Ab), np.finfo(float).tiny))
-    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - gebal does not fail on finite input
-        gain = 1.0
     w = ev[k]
     if margin > 0:
         verdict = "stable"
@@ -169,7 +179,7 @@ def stability_report(A: np.ndarray, discrete: bool, *, tau: float = 1.0, label: 
             + (f" has modulus {abs(w):.6g} >= 1" if discrete else f" has real part {w.real:.6g} >= 0")
             + "; no certificate exists"
         )
-    return StabilityReport(verdict, complex(w), float(margin), float(best), spread, gain, msg)
+    return StabilityReport(verdict, complex(w), float(margin), float(best), spread, msg, A)
 
 
 _HINT_NUMERICAL = (

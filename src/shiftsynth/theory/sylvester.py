@@ -15,7 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg as sla
+
+from shiftsynth.dynamics.dense import KRONECKER_LIMIT, small_lyapunov
 
 __all__ = ["SchurLyap", "rtrsyl"]
 
@@ -26,6 +27,8 @@ def _schur(a: np.ndarray):
         return a.copy(), None
     if not np.any(np.triu(a, 1)):
         return a[::-1, ::-1].copy(), "flip"
+    import scipy.linalg as sla  # 0.15-0.25 s to import: only for a full matrix above KRONECKER_LIMIT
+
     T, U = sla.schur(a, output="real")
     return T, U
 
@@ -58,6 +61,8 @@ def rtrsyl(A: np.ndarray, B: np.ndarray, C: np.ndarray, bs: int = 48) -> tuple[n
     i = _split(A, m) if m > bs and m >= k else 0
     j = _split(B, k) if k > bs and not i else 0
     if not (0 < i < m) and not (0 < j < k):  # small, or a single 2x2 block: solve directly
+        import scipy.linalg as sla
+
         X, scale, info = sla.lapack.dtrsyl(A, B, C, trana="N", tranb="T", isgn=1)
         if info < 0:  # pragma: no cover
             raise RuntimeError(f"dtrsyl: illegal argument {-info}")
@@ -76,11 +81,20 @@ def rtrsyl(A: np.ndarray, B: np.ndarray, C: np.ndarray, bs: int = 48) -> tuple[n
 
 class SchurLyap:
     """Solves ``a X + X a^T = -C`` (continuous) or ``a X a^T - X = -C`` (discrete), ``a = A^T``,
-    with shift / scaling applied to the Schur factor only."""
+    with shift / scaling applied to the Schur factor only.
+
+    A dense A with ``n <= KRONECKER_LIMIT`` is not factorised: each equation is one solve of its
+    ``n^2 x n^2`` Kronecker form (:func:`shiftsynth.dynamics.dense.small_lyapunov`), which at that
+    size is cheaper than a Schur form and needs no scipy.
+    """
 
     def __init__(self, A: np.ndarray):
         self.n = A.shape[0]
-        self.T, self.U = _schur(np.ascontiguousarray(A.T))
+        a = np.ascontiguousarray(A.T)
+        self.small = a if self.n <= KRONECKER_LIMIT else None
+        if self.small is not None:
+            return
+        self.T, self.U = _schur(a)
         self.mask = _quasi_mask(self.T)
         self._cache: dict = {}
 
@@ -109,7 +123,7 @@ class SchurLyap:
                 Ts = self.T / math.sqrt(param)  # a / sqrt(r)
                 Ip = Ts + np.eye(n)
                 if np.array_equal(self.mask, np.triu(np.ones((n, n), bool))):
-                    Ninv = sla.solve_triangular(Ip, np.eye(n))
+                    Ninv = np.triu(np.linalg.solve(Ip, np.eye(n)))
                 else:
                     Ninv = np.linalg.solve(Ip, np.eye(n))
                     Ninv[~self.mask] = 0.0
@@ -127,6 +141,9 @@ class SchurLyap:
         return Y, info
 
     def solve(self, C, discrete: bool, param: float):
+        if self.small is not None:
+            X = small_lyapunov(self.small, C, discrete, param)
+            return 0.5 * (X + X.T), 0
         Y, info = self.solve_schur(self.to(C), discrete, param)
         X = self.back(Y)
         return 0.5 * (X + X.T), info

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.linalg as sla
 
+from shiftsynth.dynamics.dense import expm
 from shiftsynth.theory.gaussmax import gaussian_max_sq
 
 if TYPE_CHECKING:
@@ -208,7 +208,7 @@ def _check_continuous(tube: Tube, noise: Multiplicative) -> None:
     assert noise.A is not None and noise.bc is not None and noise.tau is not None
     if noise.A.shape != (tube.n, tube.n) or noise.bc.shape != (tube.L, tube.n):
         raise ValueError("continuous-time noise: A must be (n, n) and bc (L, n)")
-    Ad2 = sla.expm(noise.A * noise.tau)
+    Ad2 = expm(noise.A * noise.tau)
     bd2 = np.array([affine_flow(noise.A, noise.bc[u], noise.tau)[1] for u in range(tube.L)])
     if norm_inf(Ad2 - tube.Ad) > 1e-8 * max(1.0, norm_inf(tube.Ad)) or np.abs(bd2 - tube.b).max() > 1e-8 * max(1.0, np.abs(tube.b).max()):
         raise ValueError("Ad, b are not the sampled A, bc of the continuous-time noise model")
@@ -399,7 +399,7 @@ def kron_noise_maps(A: np.ndarray, bc: np.ndarray, Gs: np.ndarray, tau: float) -
     d = Diffusion("multiplicative", G=np.asarray(Gs, float))
     K, Fs, fs = None, [], []
     for u in range(bc.shape[0]):
-        E = sla.expm(moment_generator(A, bc[u], d) * tau)
+        E = expm(moment_generator(A, bc[u], d) * tau)
         if K is None:
             K = E[:n2, n2 : 2 * n2].copy()
         Fs.append(E[:n2, 2 * n2 : 2 * n2 + n].copy())

@@ -18,7 +18,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.linalg as sla
+
+from shiftsynth.dynamics.dense import pencil_eigvalsh
 
 __all__ = ["closed_form_rate", "verify_matrices"]
 
@@ -67,7 +68,6 @@ def verify_matrices(
     list of (str, float)
     """
     P = np.asarray(P, float)
-    n = P.shape[0]
     margins = [0.0] * len(mats) if margins is None else list(margins)
     if not np.all(np.isfinite(P)):
         return [(lab, -math.inf) for lab in labels]
@@ -81,7 +81,7 @@ def verify_matrices(
         J = np.asarray(J, float)
         M = J.T @ Ps @ J + Pi if discrete else J.T @ Ps + Ps @ J + Pi
         try:
-            lam = float(sla.eigh(0.5 * (M + M.T), Ps, eigvals_only=True, subset_by_index=[n - 1, n - 1])[-1])
+            lam = float(pencil_eigvalsh(0.5 * (M + M.T), Ps)[-1])
         except np.linalg.LinAlgError:
             out.append((lab, -math.inf))
             continue
@@ -99,7 +99,7 @@ def verify_matrices(
 def closed_form_rate(P: np.ndarray, Q: np.ndarray, discrete: bool, param: float, tau: float) -> float:
     """The rate the Lyapunov equation with right-hand side Q and shift ``param`` promises (unverified)."""
     try:
-        lq = float(sla.eigh(Q, P, eigvals_only=True, subset_by_index=[0, 0])[0])
+        lq = float(pencil_eigvalsh(Q, P)[0])
     except np.linalg.LinAlgError:
         return -math.inf
     if discrete:
