@@ -76,9 +76,8 @@ def _exact_moment_result(ctx: Context, N: int, eps_req) -> TheoremResult:
     terms = {"a": a, "N": N}
     if em is not None:
         terms.update(b=em.b, k=em.k, c_star=em.c_star, worst_state=em.worst_state, worst_letter=em.worst_letter)
-        # the best horizon up to N (the condition need not be monotone in N)
-        best_N = min(range(1, N + 1), key=lambda n: exact_eps(ctx, n))
-        terms.update(best_N=best_N, best_epsilon=exact_eps(ctx, best_N))
+        best_N, best_eps = _best_horizon(ctx, N, em.epsilon)
+        terms.update(best_N=best_N, best_epsilon=best_eps)
     Nmin = None
     if eps_req is not None and (floor is None or floor <= eps_req):
         Nmin = smallest_N(lambda n: exact_eps(ctx, n), eps_req, ctx.params.max_N)
@@ -92,6 +91,20 @@ def _exact_moment_result(ctx: Context, N: int, eps_req) -> TheoremResult:
         )
     applicable = eps is not None and (eps_req is None or Nmin is not None)
     return TheoremResult("exact_moment", title, "noise-free", rel, Reading(applicable, Nmin, eps, floor, reason, terms))
+
+
+def _best_horizon(ctx: Context, N: int, eps_N: float) -> tuple[int, float]:
+    """The smallest n <= N of least exact-moment eps (the condition need not be monotone in N).
+
+    From N down, each sweep stops once it exceeds the best eps so far (those horizons cannot win);
+    going down with ``<=`` keeps the smallest of equal horizons, as ``min`` over 1..N would.
+    """
+    best_N, best = N, eps_N
+    for n in range(N - 1, 0, -1):
+        em = ctx.exact(n, stop_above=best)
+        if em is not None and em.complete and em.epsilon <= best:
+            best_N, best = n, em.epsilon
+    return best_N, best
 
 
 def exact_eps(ctx: Context, N: int) -> float:

@@ -146,16 +146,22 @@ class Context:
                 self.passes[N] = output_pass_generic(self.onestep, self.x_s, N, P=self.P, x0=self.initial)
         return self.passes[N]
 
-    def exact(self, N: int):
+    def exact(self, N: int, stop_above: float | None = None):
+        """The exact-moment result of ``P_moment`` at N (kept); with ``stop_above``, possibly an incomplete one (not kept)."""
         if not self.linear or not self.affordable(N):
             return None
         if N not in self._exact:
             known = self._moment_memo.get((N, self.P_moment.tobytes()))  # the ranking evaluated this weight at N already
-            self._exact[N] = (
+            res = (
                 known
                 if known is not None
-                else exact_moment(self.onestep, self.x_s, N, P=self.P_moment, noise=self.noise, prep=self.moment_prep(), cache=self.chunks)
+                else exact_moment(
+                    self.onestep, self.x_s, N, P=self.P_moment, noise=self.noise, prep=self.moment_prep(), cache=self.chunks, stop_above=stop_above
+                )
             )
+            if not res.complete:
+                return res
+            self._exact[N] = res
         return self._exact[N]
 
     def output_pass_at(self, N: int, P: np.ndarray):

@@ -25,6 +25,7 @@ With ``a = max_l lambda_max(P^{-1} M_l) < 1`` the relation is invariant for ever
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 
@@ -97,6 +98,9 @@ class ExactMoment:
         ``sqrt(c* / lambda_min(P))``.
     worst_state, worst_letter : int
         The transition that attains ``c*``.
+    complete : bool
+        False when the sweep stopped early (``stop_above``): then ``c_star`` and ``epsilon`` are only
+        lower bounds (the maxima over the states swept), already above the threshold asked for.
     """
 
     a: float
@@ -106,6 +110,7 @@ class ExactMoment:
     epsilon: float
     worst_state: int
     worst_letter: int
+    complete: bool = True
 
 
 _DELTA_STEPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -153,13 +158,17 @@ def _block_rows(L: int, N: int, max_rows: int) -> int:
     return L ** max(s, 1)
 
 
-def _aligned(onestep: OneStep, x_s, N: int, max_rows: int):
-    """Yield aligned ``(start, Y, D)`` chunks of outputs and homogeneous deltas."""
+def _aligned(onestep: OneStep, x_s, N: int, max_rows: int, outputs: bool = True):
+    """Yield aligned ``(start, Y, D)`` chunks of outputs and homogeneous deltas (Y None without ``outputs``)."""
     L = onestep.n_letters
     per = L ** (N - 1) if N > 1 else 1
     rows = min(max_rows, per)
-    outs = iter_outputs(onestep, x_s, N, max_rows=rows)
     deltas = _iter_deltas(onestep.affine, x_s, N, rows)
+    if not outputs:  # the deltas alone (noise-free exact moments need no outputs): half the work
+        for start, D in deltas:
+            yield start, None, D
+        return
+    outs = iter_outputs(onestep, x_s, N, max_rows=rows)
     for (s1, Y), (s2, D) in zip(outs, deltas, strict=False):
         assert s1 == s2 and (len(D) == 1 or len(Y) == len(D))
         yield s1, Y, D
@@ -184,19 +193,29 @@ class ChunkCache:
         self.limit_bytes = limit_bytes
         self._key: tuple | None = None
         self._chunks: list = []
+        self._outputs = False  # whether the kept chunks hold the outputs too (or only the deltas)
 
-    def aligned(self, onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int):
-        """The chunks of :func:`_aligned`, from the cache when the same horizon was swept before."""
+    def aligned(self, onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int, outputs: bool = True):
+        """The chunks of :func:`_aligned`, from the cache when the same horizon was swept before.
+
+        ``outputs=False`` asks for the deltas only (Y is then None unless it is kept anyway).
+        """
         key = (id(onestep), N, max_rows, x_s.tobytes())
-        if key == self._key:
+        if key == self._key and (self._outputs or not outputs):
+            return self._chunks
+        if key == self._key:  # the deltas are kept: add the outputs, in the same blocks
+            rows = min(max_rows, onestep.n_letters ** (N - 1) if N > 1 else 1)
+            outs = iter_outputs(onestep, x_s, N, max_rows=rows)
+            self._chunks = [(s, Y, D) for (s, _, D), (s2, Y) in zip(self._chunks, outs, strict=True) if s == s2]
+            self._outputs = True
             return self._chunks
         affine = onestep.affine
         size = onestep.n_letters**N * onestep.n * 8 * (1 if affine.shared else 2)
         if size > self.limit_bytes or (self._key is not None and self._key[0] == key[0] and N < self._key[1]):
-            return _aligned(onestep, x_s, N, max_rows)
+            return _aligned(onestep, x_s, N, max_rows, outputs)
         self._key, self._chunks = None, []  # drop the old chunks before building the new ones
-        self._chunks = list(_aligned(onestep, x_s, N, max_rows))
-        self._key = key
+        self._chunks = list(_aligned(onestep, x_s, N, max_rows, outputs))
+        self._key, self._outputs = key, outputs
         return self._chunks
 
     def clear(self) -> None:
@@ -204,8 +223,8 @@ class ChunkCache:
         self._key, self._chunks = None, []
 
 
-def _chunks(onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int, cache: ChunkCache | None):
-    return _aligned(onestep, x_s, N, max_rows) if cache is None else cache.aligned(onestep, x_s, N, max_rows)
+def _chunks(onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int, cache: ChunkCache | None, outputs: bool = True):
+    return _aligned(onestep, x_s, N, max_rows, outputs) if cache is None else cache.aligned(onestep, x_s, N, max_rows, outputs)
 
 
 def output_pass(
@@ -247,16 +266,20 @@ def output_pass(
     hi = np.full(n, -np.inf)
     best = (np.inf, -1)
     bestP = (np.inf, -1)
+    # per letter, once: [Ad_l; R^T Ad_l], so one product with the deviations gives delta and R^T delta
+    E = [np.vstack([affine.Ad[l], R.T @ affine.Ad[l]]) for l in range(L if not affine.shared else 1)]
     for start, Y, D in _chunks(onestep, np.asarray(x_s, float), N, max_rows, cache):
         Yt = np.ascontiguousarray(Y.T)  # reductions along contiguous rows: far faster than over a short last axis
         lo = np.minimum(lo, Yt.min(axis=1))
         hi = np.maximum(hi, Yt.max(axis=1))
         out_norm = max(out_norm, float(np.abs(Yt).max()))
+        Dt = np.ascontiguousarray(D.T)
         for l in range(L):
             if l == 0 or not affine.shared:  # one drift matrix: every letter gives the same deltas
-                delta = D @ affine.Ad[l].T
-                eta = max(eta, float(np.abs(delta).max()))
-                eta_P = max(eta_P, float(np.sqrt(np.max(np.sum((delta @ R) ** 2, axis=1)))))
+                Z = E[l] @ Dt  # rows 0..n-1: delta^T; rows n..2n-1: (R^T delta)^T
+                eta = max(eta, float(np.abs(Z[:n]).max()))
+                RZ = Z[n:]
+                eta_P = max(eta_P, float(np.sqrt(np.max(np.sum(RZ * RZ, axis=0)))))
             if eye_w is not None:
                 YQt = eye_w.Q[l] @ Yt
                 h1 = max(h1, float(np.max(np.sum(YQt * Yt, axis=0) + 2 * (eye_w.q[l] @ Yt))) + float(eye_w.r[l]))
@@ -339,6 +362,7 @@ def exact_moment(
     max_rows: int = 1 << 16,
     prep: MomentPrep | None = None,
     cache: ChunkCache | None = None,
+    stop_above: float | None = None,
 ) -> ExactMoment:
     """Evaluate the exact-moment invariance condition (docs/theory.md) at horizon N.
 
@@ -356,6 +380,9 @@ def exact_moment(
         :func:`prepare_moment` of the same P and noise (computed when omitted).
     cache : ChunkCache, optional
         Where the outputs and deltas of this horizon are kept for later passes.
+    stop_above : float, optional
+        Stop the sweep as soon as eps is known to exceed this value (the result is then marked
+        incomplete): a search for the smallest eps need not finish a candidate that has lost.
 
     Returns
     -------
@@ -371,14 +398,22 @@ def exact_moment(
     wn, Rinv = prep.wn, prep.Rinv  # P^-1 = Rinv^T Rinv
     if affine.shared and not np.any(wn.Q) and not np.any(wn.q):
         return _exact_moment_state_free(affine, np.asarray(x_s, float), N, P, wn, a, lmin, Rinv)
-    best = _moment_sweep(_chunks(onestep, np.asarray(x_s, float), N, max_rows, cache), affine, P, wn, a, Rinv)
-    s, state, letter, bmax, kmax = best
+    # eps = s / sqrt(lmin): stop once s exceeds the threshold's s (a relative margin keeps equal eps complete)
+    s_stop = None if stop_above is None or not np.isfinite(stop_above) else stop_above * math.sqrt(lmin) * (1 + 1e-9)
+    q_shared = all(np.array_equal(wn.Q[l], wn.Q[0]) for l in range(affine.n_letters))
+    need_Y = (affine.shared and q_shared) or any(np.any(q) for q in wn.q) or not all(wn.Q_zero)  # as _moment_sweep reads Y
+    chunks = _chunks(onestep, np.asarray(x_s, float), N, max_rows, cache, outputs=need_Y)
+    best = _moment_sweep(chunks, affine, P, wn, a, Rinv, s_stop)
+    s, state, letter, bmax, kmax, complete = best
     c = s * s
-    return ExactMoment(a, bmax, kmax, c, float(np.sqrt(c / lmin)), state, letter)
+    return ExactMoment(a, bmax, kmax, c, float(np.sqrt(c / lmin)), state, letter, complete)
 
 
-def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Rinv) -> list:
-    """``[max sqrt(c_i), its state, its letter, max b, max k]`` over the chunks of one horizon."""
+def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Rinv, s_stop: float | None = None) -> list:
+    """``[max sqrt(c_i), its state, its letter, max b, max k, complete]`` over the chunks of one horizon.
+
+    With ``s_stop``, the sweep ends after the first chunk whose maximum exceeds it (``complete`` False).
+    """
     L = affine.n_letters
     q_shared = all(np.array_equal(wn.Q[l], wn.Q[0]) for l in range(L))
     q_zero = [not np.any(wn.q[l]) for l in range(L)]
@@ -390,8 +425,11 @@ def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Ri
     M = [(m + m.T) / 2 for m in M]
     G = [Rinv @ m for m in M]
     Rq = [Rinv @ wn.q[l] for l in range(L)]
-    best = [-1.0, -1, -1, 0.0, 0.0]
+    best = [-1.0, -1, -1, 0.0, 0.0, True]
     for start, Y, D in chunks:
+        if s_stop is not None and best[0] > s_stop:
+            best[5] = False
+            break
         shared_D = q_shared and len(D) == 1
         # transposed layout: reductions over the n state components become n row additions
         Yt = np.ascontiguousarray(Y.T) if shared_D or not all(q_zero) or not all(wn.Q_zero) else None

@@ -55,14 +55,19 @@ def _additive(noise: NoiseModel) -> bool:
     return getattr(noise, "kind", None) == "additive"
 
 
-def _eps(onestep, noise, x_s, N, P, cache=None, memo=None) -> float:
+def _eps(onestep, noise, x_s, N, P, cache=None, memo=None, stop_above=None) -> tuple[float, bool]:
+    """The exact-moment eps of P at N and whether it is exact (False: a lower bound above ``stop_above``)."""
     try:
-        res = exact_moment(onestep, x_s, N, P=P, noise=noise, cache=cache)
+        res = exact_moment(onestep, x_s, N, P=P, noise=noise, cache=cache, stop_above=stop_above)
     except np.linalg.LinAlgError:
-        return np.inf
-    if memo is not None:
+        return np.inf, True
+    if memo is not None and res.complete:
         memo[(N, np.asarray(P, float).tobytes())] = res
-    return res.epsilon
+    return res.epsilon, res.complete
+
+
+#: the pre-ranking that orders the candidates sweeps at most this many states per candidate
+_ORDER_STATES = 1 << 12
 
 
 def select_moment_P(
@@ -102,23 +107,38 @@ def select_moment_P(
     name : str
     P : ndarray, shape (n, n)
         Normalised to ``lambda_min(P) = 1``.
-    ranking : list of (str, float)
-        Probe eps of every candidate (and of the refinement).
+    ranking : list of (str, float, bool)
+        Probe eps of every candidate (and of the refinement), and whether it is exact: a candidate
+        whose sweep showed it cannot win is stopped there, its eps then a lower bound.
+
+    Notes
+    -----
+    The winner is the first candidate (in the given order) of least probe eps, as a full sweep of
+    every candidate would choose. The sweeps run in the order of a cheap pre-ranking at a small
+    horizon, each stopped once it exceeds the best eps so far; only the winner and candidates within
+    reach of it are swept to the end.
     """
     ms = mean_square_lyapunov(onestep, noise)
     cands = list(candidates) + ([("mean-square Lyapunov solution", ms)] if ms is not None else [])
-    ranking = []
-    best = (np.inf, None, None)
-    seen: dict[bytes, float] = {}
+    Ps, keys = [], []
     for name, P in cands:
         P = np.asarray(P, float)
-        key = (P / spectrum(0.5 * (P + P.T))[0]).tobytes() if np.all(np.isfinite(P)) else name.encode()
-        e = seen[key] if key in seen else _eps(onestep, noise, x_s, probe_N, P, cache, memo)  # equal weights (up to scale) rank equally
-        seen[key] = e
-        ranking.append((name, float(e)))
-        if e < best[0]:
-            best = (e, name, P)
-    e0, name, P0 = best
+        Ps.append(P)
+        keys.append((P / spectrum(0.5 * (P + P.T))[0]).tobytes() if np.all(np.isfinite(P)) else name.encode())
+    first = {}  # equal weights (up to scale) rank equally: each is swept once
+    for i, key in enumerate(keys):
+        first.setdefault(key, i)
+    order = sorted(first.values(), key=lambda i: _pre_rank(onestep, noise, x_s, probe_N, Ps[i]))
+    result: dict[int, tuple[float, bool]] = {}
+    best_e = np.inf
+    for i in order:
+        e, exact = _eps(onestep, noise, x_s, probe_N, Ps[i], cache, memo, stop_above=best_e)
+        result[i] = (e, exact)
+        if exact and e < best_e:
+            best_e = e
+    ranking = [(name, float(result[first[key]][0]), bool(result[first[key]][1])) for (name, _), key in zip(cands, keys, strict=True)]
+    winners = [i for i, (_, e, exact) in enumerate(ranking) if exact and e == best_e]
+    e0, name, P0 = (best_e, cands[winners[0]][0], Ps[winners[0]]) if winners and np.isfinite(best_e) else (np.inf, None, None)
     if P0 is None:
         return "none", np.asarray(candidates[0][1], float), ranking
     if refine and np.isfinite(e0):
@@ -132,13 +152,21 @@ def select_moment_P(
             return Lm @ Lm.T + 1e-12 * np.eye(n)
 
         def f(v):
-            return _eps(onestep, noise, x_s, probe_N, unpack(v))
+            return _eps(onestep, noise, x_s, probe_N, unpack(v))[0]
 
         import scipy.optimize as sopt
 
         res = sopt.minimize(f, Lc[idx], method="Nelder-Mead", options={"maxfev": iterations, "xatol": 1e-6, "fatol": 1e-9})
         if res.fun < e0:
             name, P0 = "local search from " + name, unpack(res.x)
-            ranking.append((name, float(res.fun)))
+            ranking.append((name, float(res.fun), True))
     P0 = 0.5 * (P0 + P0.T)
     return name, P0 / spectrum(P0)[0], ranking
+
+
+def _pre_rank(onestep, noise, x_s, probe_N: int, P: np.ndarray) -> float:
+    """The candidate's eps at the largest horizon of at most ``_ORDER_STATES`` states (only an order of the sweeps)."""
+    n = 1
+    while n < probe_N and onestep.n_letters ** (n + 1) <= _ORDER_STATES:
+        n += 1
+    return _eps(onestep, noise, x_s, n, P)[0]
