@@ -67,7 +67,9 @@ def test_ranking_with_stops_chooses_the_exhaustive_winner(seed, switched, discre
     if not np.isfinite(want_eps):
         assert name == "none"
         return
-    assert name == want_name
+    # the exhaustive winner, or a weight equal to it up to rounding (P and 3 P are swept as the same normalised matrix)
+    full = {c: exact_moment(os_, x_s, N, P=Pc, noise=nm).epsilon for c, Pc in everything}
+    assert name == want_name or full[name] == pytest.approx(want_eps, rel=1e-12)
     P_want = dict(everything)[name]
     P_want = 0.5 * (P_want + P_want.T)
     assert np.allclose(P_sel, P_want / np.linalg.eigvalsh(P_want)[0], rtol=1e-9)  # normalised to lambda_min = 1
@@ -108,3 +110,4 @@ def test_best_horizon_is_the_least_over_all_horizons(stem):
     want = int(np.argmin(full)) + 1
     assert terms["best_N"] == want
     assert terms["best_epsilon"] == pytest.approx(full[want - 1], rel=1e-12)
+

@@ -3,7 +3,7 @@
 The output tree is cut as :func:`~shiftsynth.dynamics.outputs.iter_outputs` cuts
 it (:func:`~shiftsynth.dynamics.outputs.output_blocks`); a task labels a range of
 whole blocks with :func:`~shiftsynth.dynamics.outputs.iter_output_range`, which
-computes each block from the same prefix outputs and suffix tables as one pass
+computes each block from the same prefix outputs (and suffix table) as one pass
 does, so the labels are bit-identical to the in-process abstraction.
 """
 

@@ -6,10 +6,11 @@
 every row, and the row-major reshape puts the new letter in the least
 significant digit, which is exactly the state encoding of docs/theory.md (conventions).
 
-For affine one-period maps a block of states sharing a prefix ``p`` of length
-``k`` is ``Phi_s Y_p + Z_s`` where ``Z_s`` are the suffix outputs from 0 and
-``Phi_s`` the suffix's product of ``Ad`` (one matrix when ``Ad`` is shared),
-so outputs are produced in chunks without materialising all ``L^N`` rows.
+Outputs are produced in blocks, one per prefix ``p`` of length ``k``, without materialising all
+``L^N`` rows. With one shared ``Ad`` a block is ``Ad^(N-k) Y_p + Z_s`` (``Z_s`` the suffix outputs
+from 0): one matrix product. Switched maps expand the block level by level from ``Y_p``, all
+letters in one product per level with ``[Ad_0^T | ... | Ad_{L-1}^T]`` (a table of the ``L^(N-k)``
+suffix products would be larger than the outputs and slower to read).
 
 With one shared ``Ad`` and a large state (``n >= ADDITIVE_FROM``, float64) every output is a sum
 ``Hbar(u_1..u_N) = Ad^N x_s + sum_i W[N-i, u_i]`` of the N L precomputed vectors
@@ -62,14 +63,28 @@ class OneStep:
     def step_all(self, Y: np.ndarray, dtype=np.float64) -> np.ndarray:
         """Apply every letter to every row; return shape (M * L, n), letter least significant."""
         if self.affine is not None:
-            Ad, bd = self.affine.Ad.astype(dtype), self.affine.bd.astype(dtype)
             if self.affine.shared:
+                Ad, bd = self.affine.Ad.astype(dtype), self.affine.bd.astype(dtype)
                 out = (Y @ Ad[0].T)[:, None, :] + bd[None, :, :]
             else:
-                out = np.einsum("mj,lij->mli", Y, Ad) + bd[None, :, :]
+                AdT, bdf = _stacked(self.affine, dtype)
+                out = Y @ AdT + bdf  # (M, L n): one product for all letters
             return out.reshape(-1, self.n)
         out = np.stack([self.step(Y, l) for l in range(self.n_letters)], axis=1)
         return out.reshape(-1, self.n).astype(dtype, copy=False)
+
+
+_STACKED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _stacked(affine: AffineMaps, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """``[Ad_0^T | ... | Ad_{L-1}^T]`` (n, L n) and the bd row (L n,): ``Y @ AdT + bd`` applies every letter at once."""
+    key = np.dtype(dtype).str
+    per = _STACKED.setdefault(affine, {})
+    if key not in per:
+        AdT = np.ascontiguousarray(np.concatenate([affine.Ad[l].T for l in range(affine.n_letters)], axis=1)).astype(dtype)
+        per[key] = (AdT, affine.bd.reshape(-1).astype(dtype))
+    return per[key]
 
 
 def _nonlinear_step(system: System, inputs: Inputs, tau: float, substeps: int):
@@ -169,54 +184,23 @@ _TABLES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
-    """``Phi_s`` (or one shared matrix) and ``Z_s`` for all suffixes of length ``levels`` (kept per maps)."""
+    """``Ad^levels`` and ``Z_s`` for all suffixes of length ``levels`` (one drift matrix; kept per maps)."""
     key = (n, levels, np.dtype(dtype).str)
     per_maps = _TABLES.setdefault(affine, {})
     if key not in per_maps:
-        per_maps.clear()  # one size at a time: the tables of a switched system are L^levels n^2 numbers
+        per_maps.clear()  # one size at a time
         per_maps[key] = _build_suffix_tables(affine, n, levels, dtype)
     return per_maps[key]
 
 
-#: the suffix products ``Phi_s`` in use, keyed by the drift matrices (they do not depend on bd); weak values, so a
-#: table lives only while the tables of some maps hold it (no memory kept after the last maps are gone)
-_PHI: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
-#: the largest table built up to this size is also held strongly, so the next stage's maps reuse it (bounded memory)
-KEEP_BYTES = 64 << 20
-_KEPT: list = []
-
-
 def _build_suffix_tables(affine: AffineMaps, n: int, levels: int, dtype):
+    """The shared matrix ``Ad^levels`` and ``Z_s`` for every suffix s of length ``levels`` (one drift matrix)."""
+    assert affine.shared, "switched maps are expanded level by level, without suffix tables"
     Z = np.zeros((1, n), dtype=dtype)
-    if affine.shared:
-        Ad = affine.Ad[0].astype(dtype)
-        for _ in range(levels):
-            Z = ((Z @ Ad.T)[:, None, :] + affine.bd.astype(dtype)[None]).reshape(-1, n)
-        return np.linalg.matrix_power(affine.Ad[0], levels).astype(dtype), Z
+    Ad = affine.Ad[0].astype(dtype)
     for _ in range(levels):
-        Z = (np.einsum("mj,lij->mli", Z, affine.Ad) + affine.bd[None]).reshape(-1, n).astype(dtype)
-    return _switched_products(affine.Ad, n, levels, dtype), Z
-
-
-def _switched_products(Ad: np.ndarray, n: int, levels: int, dtype) -> np.ndarray:
-    """``Phi_s`` for all suffixes of length ``levels`` (letter least significant).
-
-    The outputs, the deltas (the same matrices with bd = 0) and the maps of any stage alive at the
-    same time share them, keyed by the matrices' bytes (the same products in the same order, so
-    the same bits); the largest one of at most :data:`KEEP_BYTES` outlives its maps.
-    """
-    key = (Ad.tobytes(), Ad.shape, n, levels, np.dtype(dtype).str)
-    Phi = _PHI.get(key)
-    if Phi is not None:
-        return Phi
-    Phi = np.eye(n, dtype=dtype)[None]
-    Ads = Ad.astype(dtype)
-    for _ in range(levels):
-        Phi = np.matmul(Ads[None, :, :, :], Phi[:, None, :, :]).reshape(-1, n, n)  # batched BLAS, letter least significant
-    _PHI[key] = Phi
-    if Phi.nbytes <= KEEP_BYTES and (not _KEPT or Phi.nbytes >= _KEPT[0].nbytes):
-        _KEPT[:] = [Phi]
-    return Phi
+        Z = ((Z @ Ad.T)[:, None, :] + affine.bd.astype(dtype)[None]).reshape(-1, n)
+    return np.linalg.matrix_power(affine.Ad[0], levels).astype(dtype), Z
 
 
 def output_blocks(L: int, N: int, max_rows: int = 1 << 21) -> tuple[int, int, int]:
@@ -268,7 +252,7 @@ def iter_output_range(
 ) -> Iterator[tuple[int, np.ndarray]]:
     """The blocks ``first .. stop - 1`` of :func:`iter_outputs` (see :func:`output_blocks`), the same floats.
 
-    Every block is computed from the same prefix outputs and suffix tables, so a block
+    Every block is computed from the same prefix outputs (and suffix table), so a block
     range computed elsewhere (a worker of the Dask backend) is bit-identical to the
     corresponding blocks of one pass.
     """
@@ -282,16 +266,15 @@ def iter_output_range(
         yield from _iter_additive(onestep, x_s, N, k, first, stop)
         return
     prefixes = prefix_level(onestep, x_s, k, dtype)  # blocks are whole suffix subtrees: one prefix each
-    if onestep.affine is not None:
+    if onestep.affine is not None and onestep.affine.shared:
         Phi, Z = _suffix_tables(onestep.affine, n, N - k, dtype)
         for start in range(first, stop):
             Yp = prefixes[start : start + 1]
-            if Phi.ndim == 2:
-                Y = (Yp @ Phi.T)[:, None, :] + Z[None]
-            else:
-                Y = np.matmul(Phi, Yp.T).transpose(2, 0, 1) + Z[None]  # (p, s, n): batched BLAS
+            Y = (Yp @ Phi.T)[:, None, :] + Z[None]
             yield start * block, Y.reshape(-1, n)
         return
+    # switched maps (and nonlinear ones): level by level from the prefix, every letter in one product per
+    # level; 2-3x faster than products with a table of the L^(N-k) suffix matrices, which it does not need
     for start in range(first, stop):
         Y = prefixes[start : start + 1]
         for _ in range(N - k):

@@ -23,6 +23,8 @@ logger = logging.getLogger(__name__)
 
 #: largest number of abstract states a pass over outputs may visit during ``check``
 DEFAULT_BUDGET = 3**16
+#: the moment-weight ranking sweeps at most this many states per candidate (at N itself when L^N is at most this)
+RANK_STATES = 1 << 20
 
 
 def resolve_source(params: AbstractionParams, onestep: OneStep, P: np.ndarray) -> np.ndarray:
@@ -81,9 +83,10 @@ class Context:
             from shiftsynth.theory.moment_weight import select_moment_P
 
             cands = [("certificate P", self.P), *moment_candidates]
-            # rank at the requested horizon when cheap (the delta terms decay with N), else at the largest cheap one
+            # rank at the requested horizon when cheap (the delta terms decay with N), else at the largest cheap one:
+            # losing candidates stop early, so the ranking costs about one sweep, which exact(N) then reuses
             probe = params.N or 8
-            while probe > 1 and self.L**probe > 1 << 19:
+            while probe > 1 and self.L**probe > RANK_STATES:
                 probe -= 1
             self.P_moment_name, self.P_moment, self.P_moment_ranking = select_moment_P(
                 self.onestep, self.noise, self.x_s, cands, probe_N=probe, refine=refine, cache=self.chunks, memo=self._moment_memo

@@ -76,6 +76,14 @@ def _sequence_value(ctx: Context, h0: np.ndarray, u: int, v: int, N: int, steps:
     # Hbar along the path: the window (u,...,u, v,...,v) after k steps; outputs by the same one-period maps
     best = 0.0
     hk = h0
+    if noise.zero:  # no variance: the mean alone (sqrt(d^2) = |d|), without the covariance recursion
+        for k in range(steps):
+            if k > 0:
+                best = max(best, float(np.max(np.abs(m - hk))))
+            m = aff.Ad[v] @ m + aff.bd[v]
+            hk = _hbar_shifted(ctx, u, v, N, k + 1)
+        best = max(best, float(np.max(np.abs(m - hk))))
+        return best if math.isfinite(best) else 0.0
     for k in range(steps):
         if k > 0:
             best = max(best, float(np.sqrt(np.max((m - hk) ** 2 + np.maximum(np.diag(C), 0.0)))))

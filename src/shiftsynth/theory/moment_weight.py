@@ -123,8 +123,12 @@ def select_moment_P(
     Ps, keys = [], []
     for name, P in cands:
         P = np.asarray(P, float)
+        if np.all(np.isfinite(P)):
+            S = 0.5 * (P + P.T)
+            lmin = spectrum(S)[0]
+            P = S / lmin if lmin > 0 else P  # swept as returned (lambda_min = 1), so the caller reuses the sweep
         Ps.append(P)
-        keys.append((P / spectrum(0.5 * (P + P.T))[0]).tobytes() if np.all(np.isfinite(P)) else name.encode())
+        keys.append(P.tobytes() if np.all(np.isfinite(P)) else name.encode())
     first = {}  # equal weights (up to scale) rank equally: each is swept once
     for i, key in enumerate(keys):
         first.setdefault(key, i)
@@ -160,8 +164,9 @@ def select_moment_P(
         if res.fun < e0:
             name, P0 = "local search from " + name, unpack(res.x)
             ranking.append((name, float(res.fun), True))
-    P0 = 0.5 * (P0 + P0.T)
-    return name, P0 / spectrum(P0)[0], ranking
+            P0 = 0.5 * (P0 + P0.T)
+            P0 = P0 / spectrum(P0)[0]
+    return name, P0, ranking
 
 
 def _pre_rank(onestep, noise, x_s, probe_N: int, P: np.ndarray) -> float:
