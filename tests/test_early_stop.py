@@ -110,4 +110,3 @@ def test_best_horizon_is_the_least_over_all_horizons(stem):
     want = int(np.argmin(full)) + 1
     assert terms["best_N"] == want
     assert terms["best_epsilon"] == pytest.approx(full[want - 1], rel=1e-12)
-
