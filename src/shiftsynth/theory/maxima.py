@@ -284,16 +284,7 @@ def output_pass(
                 YQt = eye_w.Q[l] @ Yt
                 h1 = max(h1, float(np.max(np.sum(YQt * Yt, axis=0) + 2 * (eye_w.q[l] @ Yt))) + float(eye_w.r[l]))
         if x0 is not None:
-            diff = Yt - np.asarray(x0, float)[:, None]
-            dinf = np.abs(diff).max(axis=0)
-            i = int(np.argmin(dinf))
-            if dinf[i] < best[0]:
-                best = (float(dinf[i]), start + i)
-            dR = R.T @ diff
-            dP = np.sum(dR * dR, axis=0)
-            i = int(np.argmin(dP))
-            if dP[i] < bestP[0]:
-                bestP = (float(dP[i]), start + i)
+            best, bestP = _nearest(Yt, np.asarray(x0, float), R, start, best, bestP)
     return OutputPass(
         N,
         eta,
@@ -307,6 +298,21 @@ def output_pass(
         bestP[0] if x0 is not None else None,
         bestP[1] if x0 is not None else None,
     )
+
+
+def _nearest(Yt: np.ndarray, x0: np.ndarray, R: np.ndarray, start: int, best: tuple, bestP: tuple) -> tuple[tuple, tuple]:
+    """The nearest outputs to x0 in the infinity norm and the P-norm so far (the first of equal distance)."""
+    diff = Yt - x0[:, None]
+    dinf = np.abs(diff).max(axis=0)
+    i = int(np.argmin(dinf))
+    if dinf[i] < best[0]:
+        best = (float(dinf[i]), start + i)
+    dR = R.T @ diff
+    dP = np.sum(dR * dR, axis=0)
+    i = int(np.argmin(dP))
+    if dP[i] < bestP[0]:
+        bestP = (float(dP[i]), start + i)
+    return best, bestP
 
 
 def contraction_a(affine: AffineMaps, noise: NoiseModel, P: np.ndarray) -> float:
@@ -412,7 +418,8 @@ def exact_moment(
 def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Rinv, s_stop: float | None = None) -> list:
     """``[max sqrt(c_i), its state, its letter, max b, max k, complete]`` over the chunks of one horizon.
 
-    With ``s_stop``, the sweep ends after the first chunk whose maximum exceeds it (``complete`` False).
+    With ``s_stop``, the sweep ends as soon as the maximum exceeds it, after a letter or a chunk that
+    leaves work undone (``complete`` False).
     """
     L = affine.n_letters
     q_shared = all(np.array_equal(wn.Q[l], wn.Q[0]) for l in range(L))
@@ -466,6 +473,9 @@ def _moment_sweep(chunks, affine: AffineMaps, P, wn: WeightedNoise, a: float, Ri
                 best[0], best[1], best[2] = float(sv[i]), start + i, l
             best[3] = max(best[3], float(b.max()))
             best[4] = max(best[4], float(np.max(k)))
+            if s_stop is not None and l < L - 1 and best[0] > s_stop:
+                best[5] = False  # lost already: the chunk's other letters (and the next chunks) cannot lower it
+                return best
     return best
 
 

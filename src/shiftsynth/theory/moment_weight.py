@@ -132,14 +132,7 @@ def select_moment_P(
     first = {}  # equal weights (up to scale) rank equally: each is swept once
     for i, key in enumerate(keys):
         first.setdefault(key, i)
-    order = sorted(first.values(), key=lambda i: _pre_rank(onestep, noise, x_s, probe_N, Ps[i]))
-    result: dict[int, tuple[float, bool]] = {}
-    best_e = np.inf
-    for i in order:
-        e, exact = _eps(onestep, noise, x_s, probe_N, Ps[i], cache, memo, stop_above=best_e)
-        result[i] = (e, exact)
-        if exact and e < best_e:
-            best_e = e
+    result, best_e = _sweep_in_order(onestep, noise, x_s, probe_N, Ps, sorted(first.values()), cache, memo)
     ranking = [(name, float(result[first[key]][0]), bool(result[first[key]][1])) for (name, _), key in zip(cands, keys, strict=True)]
     winners = [i for i, (_, e, exact) in enumerate(ranking) if exact and e == best_e]
     e0, name, P0 = (best_e, cands[winners[0]][0], Ps[winners[0]]) if winners and np.isfinite(best_e) else (np.inf, None, None)
@@ -167,6 +160,19 @@ def select_moment_P(
             P0 = 0.5 * (P0 + P0.T)
             P0 = P0 / spectrum(P0)[0]
     return name, P0, ranking
+
+
+def _sweep_in_order(onestep, noise, x_s, probe_N: int, Ps: list, todo: list, cache, memo) -> tuple[dict, float]:
+    """Each weight's eps at ``probe_N``, in the order of :func:`_pre_rank`, each sweep stopped once it lost."""
+    order = sorted(todo, key=lambda i: _pre_rank(onestep, noise, x_s, probe_N, Ps[i]))
+    result: dict[int, tuple[float, bool]] = {}
+    best_e = np.inf
+    for i in order:
+        e, exact = _eps(onestep, noise, x_s, probe_N, Ps[i], cache, memo, stop_above=best_e)
+        result[i] = (e, exact)
+        if exact and e < best_e:
+            best_e = e
+    return result, best_e
 
 
 def _pre_rank(onestep, noise, x_s, probe_N: int, P: np.ndarray) -> float:
