@@ -117,3 +117,21 @@ def test_certify_uses_and_bypasses_the_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("SHIFTSYNTH_NO_CACHE", "1")
     d = shiftsynth.certify("examples/traffic_discrete.toml", N=4)
     assert "loaded from the certificate cache and re-verified" not in d.certificate.notes
+
+
+@pytest.mark.parametrize("stem", ["nonlinear", "rooms"])
+def test_a_cached_certificate_certifies_what_a_fresh_search_does(stem, tmp_path, monkeypatch):
+    """Re-verification on load may move kappa_max by a rounding step; no certified number may move with it.
+
+    (It once did: kappa just below the re-verified kappa_max switched the slack rate of Lemma 3 from
+    kappa_max / 2 to kappa, and the nonlinear example's eps from 0.2412 to 0.2248.)
+    """
+    monkeypatch.setenv("SHIFTSYNTH_CACHE_DIR", str(tmp_path))
+    spec = f"examples/{stem}.toml"
+    fresh = shiftsynth.certify(spec, cache=False).analysis
+    shiftsynth.certify(spec, outputs="probabilistic", delta=0.15, N=2)  # another command stores the entry
+    warm = shiftsynth.certify(spec).analysis
+    assert any(tmp_path.iterdir())
+    for name, res in fresh.theorems.items():
+        a, b = res.sound.epsilon, warm.theorems[name].sound.epsilon
+        assert (a is None and b is None) or a == pytest.approx(b, rel=1e-9), name

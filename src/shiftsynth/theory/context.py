@@ -57,9 +57,12 @@ class Context:
         kappa = cert.kappa_max if self.mu == 0 else cert.kappa
         box = box_quadratic_max(self.P)
         self.kf: KFunctions = kfunctions(self.P, kappa, cert.kappa_max, B=B, G=G, domain=params.domain, box=box)
+        # a rate with slack below kappa_max: the search's kappa when it is clearly below (a rounding difference between
+        # the search and the verification, or a re-verification from the cache, must not flip this choice), else half
+        slack_kappa = cert.kappa if cert.kappa < cert.kappa_max * (1 - 1e-9) else 0.5 * cert.kappa_max
         self.kf_slack = kfunctions(
             self.P,
-            cert.kappa if cert.kappa < cert.kappa_max else 0.5 * cert.kappa_max,
+            slack_kappa,
             cert.kappa_max,
             B=B,
             G=G,

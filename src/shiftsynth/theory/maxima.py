@@ -210,6 +210,7 @@ class ChunkCache:
             self._outputs = True
             return self._chunks
         affine = onestep.affine
+        assert affine is not None, "passes over outputs and deltas need affine maps"
         size = onestep.n_letters**N * onestep.n * 8 * (1 if affine.shared else 2)
         if size > self.limit_bytes or (self._key is not None and self._key[0] == key[0] and N < self._key[1]):
             return _aligned(onestep, x_s, N, max_rows, outputs)

@@ -81,7 +81,7 @@ def select_moment_P(
     iterations: int = 400,
     cache: ChunkCache | None = None,
     memo: dict | None = None,
-) -> tuple[str, np.ndarray, list[tuple[str, float]]]:
+) -> tuple[str, np.ndarray, list[tuple[str, float, bool]]]:
     """Pick the candidate P with the smallest exact-moment eps at ``probe_N``.
 
     Parameters
@@ -129,7 +129,7 @@ def select_moment_P(
             P = S / lmin if lmin > 0 else P  # swept as returned (lambda_min = 1), so the caller reuses the sweep
         Ps.append(P)
         keys.append(P.tobytes() if np.all(np.isfinite(P)) else name.encode())
-    first = {}  # equal weights (up to scale) rank equally: each is swept once
+    first: dict[bytes, int] = {}  # equal weights (up to scale) rank equally: each is swept once
     for i, key in enumerate(keys):
         first.setdefault(key, i)
     result, best_e = _sweep_in_order(onestep, noise, x_s, probe_N, Ps, sorted(first.values()), cache, memo)
