@@ -315,3 +315,25 @@ def test_initial_windows_do_not_depend_on_the_chunk_size(tmp_path):
     assert s.best.state == int(idx[np.argmin(whole[idx])])
     idx = np.flatnonzero(win)
     assert s.nearest_winning.state == int(idx[np.argmin(whole[idx])])
+
+
+def test_check_and_the_initial_state_share_the_windows_they_agree_on(examples):
+    """check's x0 summary and synthesize's initial-state scan build the tube windows once; the numbers are a fresh build's."""
+    import shiftsynth.theory.tube_initial as ti
+
+    syn = shiftsynth.synthesize(examples / "quest_traffic.toml")
+    spec, rel = syn.spec, syn.certified.relation
+    kept = ti._LAST_WINDOWS[3]
+    assert ti._LAST_WINDOWS[0] is spec.system  # the summary's windows, found again by choose_initial
+    fresh = ti.InitialWindows(TubeEngine(spec.system, spec.inputs, spec.abstraction.tau, rel.x_s).tube(12), spec.initial, rel.epsilon_certified)
+    d_kept = np.concatenate([d for _, d in kept.chunks()])
+    d_fresh = np.concatenate([d for _, d in fresh.chunks()])
+    assert np.array_equal(d_kept, d_fresh)
+    assert syn.initial.fallback_distance == pytest.approx(float(d_fresh[syn.initial.fallback])) or syn.initial.distance == pytest.approx(
+        float(d_fresh[syn.initial.state])
+    )
+    # another x0 is another entry
+    other = ti.shared_windows(
+        spec.system, spec.inputs, spec.abstraction.tau, rel.x_s, 12, spec.initial + 0.1, rel.epsilon_certified, lambda: fresh.tube
+    )
+    assert other is not kept and ti._LAST_WINDOWS[3] is other

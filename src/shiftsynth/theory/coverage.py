@@ -215,9 +215,10 @@ def _probabilistic_relatedness(system: System, tau: float, onestep: OneStep, N: 
 def _tube_relatedness(system: System, inputs: Inputs, tau: float, onestep: OneStep, N: int, x0, relation: Relation) -> Relatedness:
     """The certified tube precision from x0 for every abstract state (exact windows)."""
     from shiftsynth.theory.tube_condition import TubeEngine
-    from shiftsynth.theory.tube_initial import InitialWindows
+    from shiftsynth.theory.tube_initial import shared_windows
 
-    eng = TubeEngine(system, inputs, tau, np.asarray(relation.x_s, float), onestep)
+    x_s = np.asarray(relation.x_s, float)
+    eng = TubeEngine(system, inputs, tau, x_s, onestep)
     eps0 = relation.epsilon_certified if relation.epsilon_certified is not None else eng.eps(N)
-    windows = InitialWindows(eng.tube(N), np.asarray(x0, float), float(eps0))
+    windows = shared_windows(system, inputs, tau, x_s, N, x0, float(eps0), lambda: eng.tube(N))
     return Relatedness(windows.chunks, windows.n_states, relation.epsilon, "tube")

@@ -195,10 +195,10 @@ def _tube_initial(ctx, N: int, eps: float) -> dict:
     """x0 against the tube relation: the certified precision from x0 with the best abstract state."""
     from shiftsynth.theory.coverage import scan_chunks
     from shiftsynth.theory.tube_condition import tube_engine
-    from shiftsynth.theory.tube_initial import InitialWindows
+    from shiftsynth.theory.tube_initial import shared_windows
 
     eng = tube_engine(ctx)
-    windows = InitialWindows(eng.tube(N), np.asarray(ctx.initial, float), eng.eps(N))
+    windows = shared_windows(ctx.system, ctx.inputs, ctx.params.tau, ctx.x_s, N, ctx.initial, eng.eps(N), lambda: eng.tube(N))
     near = scan_chunks(windows.chunks(), windows.n_states, lambda d: d <= eps, None).nearest
     assert near is not None
     i, d = near.state, near.distance

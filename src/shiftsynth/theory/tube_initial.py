@@ -26,6 +26,7 @@ so that it never exceeds the relation's own precision when x0 is exactly an outp
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +35,7 @@ from shiftsynth.theory.gaussmax import gaussian_max_sq
 from shiftsynth.theory.tube import Tube, gamma
 from shiftsynth.theory.tube_noise import Additive
 
-__all__ = ["InitialRows", "initial_rows", "initial_windows"]
+__all__ = ["InitialRows", "initial_rows", "initial_windows", "shared_windows"]
 
 _U = np.finfo(float).eps / 2
 
@@ -330,3 +331,23 @@ def initial_windows(tube: Tube, x0: np.ndarray, eps0: float, *, max_rows: int | 
     for start, d in w.chunks():
         dist[start : start + d.size] = d
     return dist, {"noise_part": w.nu, "reason": w.reason}
+
+
+#: the last windows built, with the system and inputs they belong to (held, so their ids cannot be reused)
+_LAST_WINDOWS: list = []
+
+
+def shared_windows(system, inputs, tau: float, x_s: np.ndarray, N: int, x0: np.ndarray, eps0: float, tube: Callable[[], Tube]) -> InitialWindows:
+    """The :class:`InitialWindows` of a system's tube from x0, built once for check's summary and the initial state.
+
+    ``check`` (the x0 line of its summary) and ``synthesize``'s choice of the initial state ask for the
+    same windows of the same frozen spec; the last ones built are kept with that spec's system and inputs
+    and returned when the same objects and numbers ask again. ``tube`` builds the tube on a miss.
+    """
+    x_s, x0 = np.asarray(x_s, float), np.asarray(x0, float)
+    key = (float(tau), x_s.tobytes(), int(N), x0.tobytes(), float(eps0))
+    if _LAST_WINDOWS and _LAST_WINDOWS[0] is system and _LAST_WINDOWS[1] is inputs and _LAST_WINDOWS[2] == key:
+        return _LAST_WINDOWS[3]
+    w = InitialWindows(tube(), x0, float(eps0))
+    _LAST_WINDOWS[:] = [system, inputs, key, w]
+    return w
