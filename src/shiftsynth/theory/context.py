@@ -23,8 +23,10 @@ logger = logging.getLogger(__name__)
 
 #: largest number of abstract states a pass over outputs may visit during ``check``
 DEFAULT_BUDGET = 3**16
-#: the moment-weight ranking sweeps at most this many states per candidate (at N itself when L^N is at most this)
+#: the moment-weight ranking runs at N itself when L^N is at most this (exact(N) then reuses the winner's sweep) ...
 RANK_STATES = 1 << 20
+#: ... else at the largest horizon of at most this many states
+PROBE_STATES = 1 << 19
 
 
 def resolve_source(params: AbstractionParams, onestep: OneStep, P: np.ndarray) -> np.ndarray:
@@ -89,8 +91,9 @@ class Context:
             # rank at the requested horizon when cheap (the delta terms decay with N), else at the largest cheap one:
             # losing candidates stop early, so the ranking costs about one sweep, which exact(N) then reuses
             probe = params.N or 8
-            while probe > 1 and self.L**probe > RANK_STATES:
-                probe -= 1
+            if self.L**probe > RANK_STATES:  # N itself is too large: a probe horizon, whose sweep is not reused
+                while probe > 1 and self.L**probe > PROBE_STATES:
+                    probe -= 1
             self.P_moment_name, self.P_moment, self.P_moment_ranking = select_moment_P(
                 self.onestep, self.noise, self.x_s, cands, probe_N=probe, refine=refine, cache=self.chunks, memo=self._moment_memo
             )

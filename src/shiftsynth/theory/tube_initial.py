@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shiftsynth.core.spec import Inputs, System
 from shiftsynth.theory.gaussmax import gaussian_max_sq
 from shiftsynth.theory.tube import Tube, gamma
 from shiftsynth.theory.tube_noise import Additive
@@ -337,7 +338,9 @@ def initial_windows(tube: Tube, x0: np.ndarray, eps0: float, *, max_rows: int | 
 _LAST_WINDOWS: list = []
 
 
-def shared_windows(system, inputs, tau: float, x_s: np.ndarray, N: int, x0: np.ndarray, eps0: float, tube: Callable[[], Tube]) -> InitialWindows:
+def shared_windows(
+    system: System, inputs: Inputs, tau: float, x_s: np.ndarray, N: int, x0: np.ndarray, eps0: float, tube: Callable[[], Tube]
+) -> InitialWindows:
     """The :class:`InitialWindows` of a system's tube from x0, built once for check's summary and the initial state.
 
     ``check`` (the x0 line of its summary) and ``synthesize``'s choice of the initial state ask for the
