@@ -117,3 +117,29 @@ def _root():
     from pathlib import Path
 
     return Path(__file__).resolve().parents[1]
+
+
+def test_kept_outputs_replay_the_same_arrays():
+    """Inside kept_outputs a repeated pass gets the kept (read-only) arrays; other passes are computed."""
+    from shiftsynth.dynamics.outputs import iter_outputs, kept_outputs, one_step
+    from shiftsynth.pipeline.prepare import load_spec
+
+    spec = load_spec(_root() / "examples" / "quest_thermal10.toml")
+    os_ = one_step(spec.system, spec.inputs, spec.abstraction.tau)
+    x_s = np.asarray(spec.abstraction.source, float)
+    fresh = list(iter_outputs(os_, x_s, 8, max_rows=729))
+    with kept_outputs() as kept:
+        first = list(iter_outputs(os_, x_s, 8, max_rows=729))
+        again = list(iter_outputs(os_, x_s, 8, max_rows=729))
+        other = list(iter_outputs(os_, x_s + 1.0, 8, max_rows=729))  # another source: computed, and kept instead
+        assert kept.hits == 1
+        assert all(a[1] is b[1] for a, b in zip(first, again, strict=True))
+        assert not again[0][1].flags.writeable
+        assert not any(a[1] is b[1] for a, b in zip(first, other, strict=True))
+        partial = iter_outputs(os_, x_s, 9, max_rows=729)
+        next(partial)  # an unfinished pass is never kept
+        del partial
+        assert next(iter(iter_outputs(os_, x_s + 1.0, 8, max_rows=729)))[1] is other[0][1]
+    for (s1, Y1), (s2, Y2) in zip(fresh, first, strict=True):
+        assert s1 == s2 and np.array_equal(Y1, Y2)
+    assert next(iter(iter_outputs(os_, x_s, 8, max_rows=729)))[1] is not first[0][1]  # closed: nothing is replayed

@@ -21,8 +21,10 @@ recursion is kept, bit for bit as before).
 
 from __future__ import annotations
 
+import hashlib
 import weakref
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +34,18 @@ from shiftsynth.core.spec import Inputs, NonlinearDrift, System
 from shiftsynth.dynamics.integrators import drift_field, rk4
 from shiftsynth.dynamics.maps import AffineMaps, affine_maps
 
-__all__ = ["ADDITIVE_FROM", "OneStep", "all_outputs", "iter_output_range", "iter_outputs", "one_step", "output_blocks", "prefix_level"]
+__all__ = [
+    "ADDITIVE_FROM",
+    "KeptOutputs",
+    "OneStep",
+    "all_outputs",
+    "iter_output_range",
+    "iter_outputs",
+    "kept_outputs",
+    "one_step",
+    "output_blocks",
+    "prefix_level",
+]
 
 #: state dimension from which outputs of a shared-Ad system are formed as sums of precomputed vectors
 ADDITIVE_FROM = 64
@@ -244,7 +257,75 @@ def iter_outputs(
     Y : ndarray, shape (rows, n)
     """
     blocks, _, _ = output_blocks(onestep.n_letters, N, max_rows)
-    yield from iter_output_range(onestep, x_s, N, 0, blocks, max_rows=max_rows, dtype=dtype)
+    store = _KEPT_PASSES[-1] if _KEPT_PASSES else None
+    if store is None or onestep.affine is None:
+        yield from iter_output_range(onestep, x_s, N, 0, blocks, max_rows=max_rows, dtype=dtype)
+        return
+    yield from store.replay(onestep, np.asarray(x_s), N, max_rows, np.dtype(dtype), blocks)
+
+
+class KeptOutputs:
+    """The blocks of the largest complete pass of :func:`iter_outputs`, replayed to the next pass that asks for the same.
+
+    ``synthesize`` sweeps the same outputs in ``check`` (the output pass), in the labels and in the test
+    of x0: while a ``KeptOutputs`` is open (:func:`kept_outputs`), the largest complete pass of affine maps
+    of at most ``limit_bytes`` is kept (read-only), and a pass with the same maps, source, horizon, block
+    size and dtype gets those very arrays, so every result is bit-identical to a fresh pass.
+
+    Parameters
+    ----------
+    limit_bytes : int
+    """
+
+    def __init__(self, limit_bytes: int = 64 << 20) -> None:
+        self.limit_bytes = limit_bytes
+        self._key: tuple | None = None
+        self._blocks: list = []
+        self._bytes = 0
+        self.hits = 0
+
+    @staticmethod
+    def _key_of(onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int, dtype: np.dtype) -> tuple:
+        aff = onestep.affine
+        assert aff is not None
+        digest = hashlib.blake2b(aff.Ad.tobytes() + aff.bd.tobytes(), digest_size=16).digest()
+        return (digest, aff.Ad.shape, np.asarray(x_s, float).tobytes(), int(N), int(max_rows), dtype.str)
+
+    def replay(self, onestep: OneStep, x_s: np.ndarray, N: int, max_rows: int, dtype: np.dtype, blocks: int) -> Iterator[tuple[int, np.ndarray]]:
+        key = self._key_of(onestep, x_s, N, max_rows, dtype)
+        if key == self._key:
+            self.hits += 1
+            yield from self._blocks
+            return
+        size = onestep.n_letters**N * onestep.n * dtype.itemsize
+        if size > self.limit_bytes or size < self._bytes:  # too large to keep, or smaller than the pass kept
+            yield from iter_output_range(onestep, x_s, N, 0, blocks, max_rows=max_rows, dtype=dtype)
+            return
+        done = []
+        for start, Y in iter_output_range(onestep, x_s, N, 0, blocks, max_rows=max_rows, dtype=dtype):
+            Y.flags.writeable = False
+            done.append((start, Y))
+            yield start, Y
+        self._key, self._blocks, self._bytes = key, done, size  # reached only when the pass was complete
+
+    def clear(self) -> None:
+        """Release the kept blocks."""
+        self._key, self._blocks, self._bytes = None, [], 0
+
+
+_KEPT_PASSES: list[KeptOutputs] = []
+
+
+@contextmanager
+def kept_outputs(limit_bytes: int = 64 << 20) -> Iterator[KeptOutputs]:
+    """Keep the largest complete pass over outputs for the passes that follow, until the block ends (see :class:`KeptOutputs`)."""
+    store = KeptOutputs(limit_bytes)
+    _KEPT_PASSES.append(store)
+    try:
+        yield store
+    finally:
+        _KEPT_PASSES.remove(store)
+        store.clear()
 
 
 def iter_output_range(

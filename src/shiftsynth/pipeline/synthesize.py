@@ -17,6 +17,7 @@ from shiftsynth.core.memory import StageMeter
 from shiftsynth.core.solution import Solution, Status
 from shiftsynth.core.spec import Spec
 from shiftsynth.core.strategy import Schedule
+from shiftsynth.dynamics.outputs import KeptOutputs, kept_outputs
 from shiftsynth.errors import SpecError, UnsupportedError
 from shiftsynth.ltl import translate as _translate
 from shiftsynth.pipeline.abstract import Abstracted, abstract
@@ -196,6 +197,14 @@ def synthesize(
     True
     """
     meter = StageMeter() if meter is None else meter
+    # check's output pass, the labels and the test of x0 sweep the same outputs: the pass is kept until x0's test
+    with kept_outputs() as kept:
+        return _synthesize(source, formula, keep_outputs, progress, meter, overrides, kept)
+
+
+def _synthesize(
+    source: SpecSource | Certified, formula: str | None, keep_outputs: bool, progress: Progress, meter: StageMeter, overrides: dict, kept: KeptOutputs
+) -> Synthesized:
     progress.stage("check: certificate and bisimulation conditions")
     with meter.stage("check"):
         cert = source if isinstance(source, Certified) else certify(source, **overrides)
@@ -223,6 +232,7 @@ def synthesize(
         progress.stage("relate x0 to an abstract state")
         with meter.stage("refine initial state"):
             initial = choose_initial(cert, first.initial_win, ab.abstraction)
+        kept.clear()
         mask, name = prefer_mask(spec)
         progress.stage("strategy, schedule and preferred input")
         with meter.stage("strategy and schedule"):  # the preference values too run on the backend's workers
