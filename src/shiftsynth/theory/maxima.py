@@ -206,7 +206,11 @@ class ChunkCache:
         if key == self._key:  # the deltas are kept: add the outputs, in the same blocks
             rows = min(max_rows, onestep.n_letters ** (N - 1) if N > 1 else 1)
             outs = iter_outputs(onestep, x_s, N, max_rows=rows)
-            self._chunks = [(s, Y, D) for (s, _, D), (s2, Y) in zip(self._chunks, outs, strict=True) if s == s2]
+            merged = []
+            for (s, _, D), (s2, Y) in zip(self._chunks, outs, strict=True):
+                assert s == s2 and (len(D) == 1 or len(Y) == len(D)), "outputs and deltas in the same blocks"
+                merged.append((s, Y, D))
+            self._chunks = merged
             self._outputs = True
             return self._chunks
         affine = onestep.affine
