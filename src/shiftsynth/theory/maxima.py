@@ -271,25 +271,30 @@ def output_pass(
     hi = np.full(n, -np.inf)
     best = (np.inf, -1)
     bestP = (np.inf, -1)
-    # per letter, once: [Ad_l; R^T Ad_l], so one product with the deviations gives delta and R^T delta
-    E = [np.vstack([affine.Ad[l], R.T @ affine.Ad[l]]) for l in range(L if not affine.shared else 1)]
     for start, Y, D in _chunks(onestep, np.asarray(x_s, float), N, max_rows, cache):
         Yt = np.ascontiguousarray(Y.T)  # reductions along contiguous rows: far faster than over a short last axis
         lo = np.minimum(lo, Yt.min(axis=1))
         hi = np.maximum(hi, Yt.max(axis=1))
         out_norm = max(out_norm, float(np.abs(Yt).max()))
-        Dt = np.ascontiguousarray(D.T)
         for l in range(L):
             if l == 0 or not affine.shared:  # one drift matrix: every letter gives the same deltas
-                Z = E[l] @ Dt  # rows 0..n-1: delta^T; rows n..2n-1: (R^T delta)^T
-                eta = max(eta, float(np.abs(Z[:n]).max()))
-                RZ = Z[n:]
-                eta_P = max(eta_P, float(np.sqrt(np.max(np.sum(RZ * RZ, axis=0)))))
+                delta = D @ affine.Ad[l].T
+                eta = max(eta, float(np.abs(delta).max()))
+                eta_P = max(eta_P, float(np.sqrt(np.max(np.sum((delta @ R) ** 2, axis=1)))))
             if eye_w is not None:
                 YQt = eye_w.Q[l] @ Yt
                 h1 = max(h1, float(np.max(np.sum(YQt * Yt, axis=0) + 2 * (eye_w.q[l] @ Yt))) + float(eye_w.r[l]))
         if x0 is not None:
-            best, bestP = _nearest(Yt, np.asarray(x0, float), R, start, best, bestP)
+            diff = Yt - np.asarray(x0, float)[:, None]
+            dinf = np.abs(diff).max(axis=0)
+            i = int(np.argmin(dinf))
+            if dinf[i] < best[0]:
+                best = (float(dinf[i]), start + i)
+            dR = R.T @ diff
+            dP = np.sum(dR * dR, axis=0)
+            i = int(np.argmin(dP))
+            if dP[i] < bestP[0]:
+                bestP = (float(dP[i]), start + i)
     return OutputPass(
         N,
         eta,
@@ -303,21 +308,6 @@ def output_pass(
         bestP[0] if x0 is not None else None,
         bestP[1] if x0 is not None else None,
     )
-
-
-def _nearest(Yt: np.ndarray, x0: np.ndarray, R: np.ndarray, start: int, best: tuple, bestP: tuple) -> tuple[tuple, tuple]:
-    """The nearest outputs to x0 in the infinity norm and the P-norm so far (the first of equal distance)."""
-    diff = Yt - x0[:, None]
-    dinf = np.abs(diff).max(axis=0)
-    i = int(np.argmin(dinf))
-    if dinf[i] < best[0]:
-        best = (float(dinf[i]), start + i)
-    dR = R.T @ diff
-    dP = np.sum(dR * dR, axis=0)
-    i = int(np.argmin(dP))
-    if dP[i] < bestP[0]:
-        bestP = (float(dP[i]), start + i)
-    return best, bestP
 
 
 def contraction_a(affine: AffineMaps, noise: NoiseModel, P: np.ndarray) -> float:
