@@ -189,8 +189,8 @@ def test_badly_scaled_example_certified_in_balanced_coordinates():
     assert cert.kappa > 0.5 and cert.origin == "lyapunov"
 
 
-def test_numerical_failure_of_a_stable_system_is_a_solver_error(monkeypatch):
-    """When neither the Lyapunov family nor the LMI verifies a stable matrix: SolverError (exit 3) with the hint."""
+def no_certificate_verifies(monkeypatch):
+    """Make neither the Lyapunov family nor the LMI verify (a numerical failure; also used through the CLI)."""
     import shiftsynth.theory.certificate as certmod
     import shiftsynth.theory.quadratic as quad
     from shiftsynth.errors import CertificateError
@@ -203,6 +203,11 @@ def test_numerical_failure_of_a_stable_system_is_a_solver_error(monkeypatch):
 
     monkeypatch.setattr(quad, "lyapunov_certificate", no_candidate)
     monkeypatch.setattr(certmod, "search_certificate", lmi_fails)
+
+
+def test_numerical_failure_of_a_stable_system_is_a_solver_error(monkeypatch):
+    """When neither the Lyapunov family nor the LMI verifies a stable matrix: SolverError (exit 3) with the hint."""
+    no_certificate_verifies(monkeypatch)
     with pytest.raises(SolverError, match=r"SOLVER failure.*\[certificate\]\.P.*rescale the state") as err:
         find_certificate_auto(_system(np.array([[-1.0, 1e12], [0.0, -2.0]])), Inputs(("a",), np.zeros((1, 1))), 1.0)
     assert err.value.exit_code == 3

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from tests.test_lyapunov import no_certificate_verifies
 
 from shiftsynth.cli.main import main
 from shiftsynth.errors import SolverError
@@ -110,28 +111,11 @@ formula = "G ok"
 """
 
 
-def _no_certificate_verifies(monkeypatch):
-    """Neither the Lyapunov family nor the LMI verifies (the numerical failure of test_lyapunov, through the CLI)."""
-    import numpy as np
-
-    import shiftsynth.theory.certificate as certmod
-    import shiftsynth.theory.quadratic as quad
-    from shiftsynth.errors import CertificateError
-
-    def no_candidate(*args, **kwargs):
-        return quad.Candidate(np.eye(2), -1.0, (), "none", (("Lyapunov equation, shift 0", -1.0, 1e23),))
-
-    def lmi_fails(*args, **kwargs):
-        raise CertificateError("no quadratic certificate found: the LMI is infeasible at every positive rate")
-
-    monkeypatch.setattr(quad, "lyapunov_certificate", no_candidate)
-    monkeypatch.setattr(certmod, "search_certificate", lmi_fails)
-
 
 def test_cli_numerical_certificate_failure_is_exit_3_with_a_hint_when_the_relation_needs_it(tmp_path, monkeypatch, capsys):
     """A stable system whose certificate fails numerically: exit 3 with the hint (never bad input) for exact-moment;
     under auto the tube is chosen and the failure is a note (exit 0)."""
-    _no_certificate_verifies(monkeypatch)
+    no_certificate_verifies(monkeypatch)
     p = tmp_path / "scaled.toml"
     p.write_text(SCALED.format(relation="exact-moment"), encoding="utf-8")
     assert main(["check", str(p), "--no-cache"]) == 3

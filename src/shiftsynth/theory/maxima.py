@@ -158,11 +158,14 @@ def _block_rows(L: int, N: int, max_rows: int) -> int:
     return L ** max(s, 1)
 
 
+def _aligned_rows(L: int, N: int, max_rows: int) -> int:
+    """Block size of :func:`_aligned`: at most one ``u_1`` subtree, so deltas and outputs share blocks."""
+    return min(max_rows, L ** (N - 1) if N > 1 else 1)
+
+
 def _aligned(onestep: OneStep, x_s, N: int, max_rows: int, outputs: bool = True):
     """Yield aligned ``(start, Y, D)`` chunks of outputs and homogeneous deltas (Y None without ``outputs``)."""
-    L = onestep.n_letters
-    per = L ** (N - 1) if N > 1 else 1
-    rows = min(max_rows, per)
+    rows = _aligned_rows(onestep.n_letters, N, max_rows)
     deltas = _iter_deltas(onestep.affine, x_s, N, rows)
     if not outputs:  # the deltas alone (noise-free exact moments need no outputs): half the work
         for start, D in deltas:
@@ -204,8 +207,7 @@ class ChunkCache:
         if key == self._key and (self._outputs or not outputs):
             return self._chunks
         if key == self._key:  # the deltas are kept: add the outputs, in the same blocks
-            rows = min(max_rows, onestep.n_letters ** (N - 1) if N > 1 else 1)
-            outs = iter_outputs(onestep, x_s, N, max_rows=rows)
+            outs = iter_outputs(onestep, x_s, N, max_rows=_aligned_rows(onestep.n_letters, N, max_rows))
             merged = []
             for (s, _, D), (s2, Y) in zip(self._chunks, outs, strict=True):
                 assert s == s2 and (len(D) == 1 or len(Y) == len(D)), "outputs and deltas in the same blocks"
